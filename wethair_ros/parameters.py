@@ -1,0 +1,170 @@
+"""Every parameter of the node, declared once.
+
+This table is the single source for the ROS parameter declarations (``node.py``), the simulator
+configuration (``sim.config.SimConfig.from_params``), ``config/wethair.yaml`` and the README's
+parameter table (a test keeps them in agreement). It imports no ROS.
+"""
+
+from dataclasses import dataclass
+from typing import Any, Optional, Sequence, Tuple
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter: name, default, allowed values and what it means."""
+
+    name: str
+    default: Any
+    description: str
+    range: Optional[Tuple[float, float]] = None   # inclusive numeric range
+    choices: Optional[Sequence[str]] = None       # allowed strings
+    read_only: bool = False                       # cannot change while running
+    unit: str = ''
+
+    @property
+    def type_name(self) -> str:
+        """The ROS type of the parameter, from its default."""
+        return {bool: 'bool', int: 'int', float: 'double', str: 'string'}[type(self.default)]
+
+    def check(self, value) -> Optional[str]:
+        """Return None when ``value`` is allowed, else the reason it is not."""
+        expected = type(self.default)
+        if expected is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if type(value) is not expected:
+            return (f"parameter '{self.name}' must be of type {self.type_name}, "
+                    f"got {type(value).__name__} {value!r}")
+        if self.range is not None:
+            lo, hi = self.range
+            if not (lo <= value <= hi):   # also False for NaN
+                return (f"parameter '{self.name}' = {value!r} is out of range "
+                        f"[{lo}, {hi}]{(' ' + self.unit) if self.unit else ''}")
+        if self.choices is not None and value not in self.choices:
+            return (f"parameter '{self.name}' = {value!r} is not one of "
+                    f"{', '.join(self.choices)}")
+        return None
+
+
+P = Param
+PARAMETERS = (
+    # --- node loop -------------------------------------------------------------------------
+    P('rate_hz', 60.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
+    P('substeps', 2, 'DFTL substeps per simulation step', (1, 32)),
+    P('frame_id', 'world', 'frame of every published message and of the head pose'),
+    P('points.decimation', 1, 'publish hair/points every n-th step (0 = never)', (0, 1000)),
+    P('markers.decimation', 2, 'publish hair/markers every n-th step (0 = never)', (0, 1000)),
+    P('markers.max_strands', 1000, 'strands drawn in hair/markers (evenly picked)', (0, 100000)),
+    P('diagnostics.period', 1.0, 'seconds between /diagnostics messages', (0.1, 60.0), unit='s'),
+    P('pose.teleport_distance', 0.5,
+      'a head jump larger than this resets the strands at the new pose', (0.0, 100.0), unit='m'),
+    P('pose.max_future', 1.0,
+      'poses stamped further than this in the future are rejected', (0.0, 3600.0), unit='s'),
+    P('pose.check_frame', True,
+      'reject poses whose header.frame_id is set and differs from frame_id'),
+    # --- groom -----------------------------------------------------------------------------
+    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap) or file',
+      choices=('two_strands', 'scalp', 'file'), read_only=True),
+    P('groom.file', '', "Cem Yuksel .hair file, used when groom.kind is 'file'",
+      read_only=True),
+    P('groom.strands', 1000, 'number of guide strands on the scalp cap', (1, 100000),
+      read_only=True),
+    P('groom.particles_per_strand', 32, 'guide particles per strand (root included)', (3, 256),
+      read_only=True),
+    P('groom.length', 0.25, 'strand length', (0.005, 5.0), read_only=True, unit='m'),
+    P('groom.cap_angle_deg', 110.0, 'roots cover the cap up to this polar angle from the crown',
+      (1.0, 180.0), read_only=True, unit='deg'),
+    P('groom.curl_radius', 0.0, 'helix radius of curly hair (0 = straight)', (0.0, 0.1),
+      read_only=True, unit='m'),
+    P('groom.curl_turns', 3.0, 'helix turns along a curly strand', (0.0, 50.0), read_only=True),
+    P('groom.seed', 7, 'random seed of the groom (jitter of roots and lengths)', (0, 2**31 - 1),
+      read_only=True),
+    P('groom.hair_radius', 0.001, 'particle radius r (collision and cohesion R = r_a + r_b)',
+      (1e-5, 0.05), read_only=True, unit='m'),
+    # --- head ------------------------------------------------------------------------------
+    P('head.radius', 0.1, 'head sphere radius (ellipsoid: the z semi-axis)', (0.01, 2.0),
+      read_only=True, unit='m'),
+    P('head.scale_x', 1.0, 'ellipsoid x semi-axis as a multiple of head.radius', (0.2, 5.0),
+      read_only=True),
+    P('head.scale_y', 1.0, 'ellipsoid y semi-axis as a multiple of head.radius', (0.2, 5.0),
+      read_only=True),
+    P('head.friction', 0.3, 'fraction of tangential motion removed on head contact', (0.0, 1.0)),
+    # --- dynamics (DFTL) -------------------------------------------------------------------
+    P('dynamics.gravity', 9.81, 'gravity along -z of frame_id', (0.0, 100.0), unit='m/s^2'),
+    P('dynamics.s_damp', 0.9, 'DFTL velocity correction s_damp', (0.0, 1.0)),
+    P('dynamics.damping', 1.0, 'velocity damping rate (dry)', (0.0, 100.0), unit='1/s'),
+    P('dynamics.stiffness_root', 0.6, 'bending stiffness toward the rest shape at the root '
+      '(fraction per 1/60 s)', (0.0, 1.0)),
+    P('dynamics.stiffness_tip', 0.02, 'bending stiffness at the tip', (0.0, 1.0)),
+    P('dynamics.stiffness_exponent', 1.5, 'shape of the root-to-tip stiffness profile',
+      (0.1, 10.0)),
+    P('dynamics.max_speed', 50.0, 'a particle faster than this resets its strand (fault guard)',
+      (0.1, 1e4), unit='m/s'),
+    # --- density, cohesion -----------------------------------------------------------------
+    P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
+    P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
+    P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
+    P('cohesion.u_atten', 1.0, 'U_atten: scale of cohesion for hair in water (eq. 1)',
+      (0.0, 1e6)),
+    P('cohesion.kernel', 'shifted', 'reading of the kernel C(r) of eq. 2',
+      choices=('shifted', 'remapped', 'literal')),
+    P('cohesion.h', 0.016, 'kernel radius h of eq. 2', (1e-4, 1.0), unit='m'),
+    P('cohesion.s_mean', 'pair', 'S_mean of eq. 1: pair mean or global mean saturation',
+      choices=('pair', 'global')),
+    P('collision.strands', True, 'keep particles of different strands at least R apart'),
+    # --- wetness (saturation transport) -----------------------------------------------------
+    P('wetness.initial', 0.0, 'initial wetness target (0 dry .. 1 soaked)', (0.0, 1.0)),
+    P('wetness.tip_exponent', 1.0, 'saturation profile root->tip: S = target * s^exponent '
+      '(fig. 1b)', (0.0, 10.0)),
+    P('wetness.absorption_rate', 1.0, 'rate saturation approaches the target', (0.0, 100.0),
+      unit='1/s'),
+    P('wetness.drying_rate', 0.02, 'evaporation rate', (0.0, 100.0), unit='1/s'),
+    P('wetness.diffusion_along', 0.5, 'diffusion along a strand', (0.0, 100.0), unit='1/s'),
+    P('wetness.diffusion_across', 0.05, 'diffusion between touching strands', (0.0, 100.0),
+      unit='1/s'),
+    P('wetness.gravity_flow', 0.2, 'flow toward the tip per unit of downward slope',
+      (0.0, 100.0), unit='1/s'),
+    P('wetness.capacity', 0.95, 'tip saturation above which water drips', (0.0, 1.0)),
+    P('wetness.mass_gain', 1.0, 'mass = m_dry * (1 + mass_gain * S)', (0.0, 10.0)),
+    P('wetness.stiffness_gain', 0.5, 'stiffness *= 1 + stiffness_gain * S', (0.0, 10.0)),
+    P('wetness.damping_gain', 1.0, 'damping *= 1 + damping_gain * S', (0.0, 10.0)),
+    # --- adaptive sampling -----------------------------------------------------------------
+    P('adaptive.enabled', True, 'Bezier refinement of bending wet strands (paper II.2)'),
+    P('adaptive.angle_deg', 10.0, 'bend angle that switches refinement on', (0.0, 180.0),
+      unit='deg'),
+    P('adaptive.hysteresis_deg', 2.0, 'refinement switches off below angle_deg - this',
+      (0.0, 90.0), unit='deg'),
+    P('adaptive.max_per_segment', 4, 'refined particles per guide segment at most', (1, 32)),
+    P('adaptive.budget', 65536, 'refined particles in total at most', (0, 10_000_000),
+      read_only=True),
+    # --- rerun -----------------------------------------------------------------------------
+    P('rerun.mode', 'file', 'file, spawn, connect, serve or none',
+      choices=('file', 'spawn', 'connect', 'serve', 'none'), read_only=True),
+    P('rerun.path', 'wethair.rrd', "recording file for rerun.mode 'file'", read_only=True),
+    P('rerun.url', 'rerun+http://127.0.0.1:9876/proxy', "viewer for rerun.mode 'connect'",
+      read_only=True),
+    P('rerun.bind', '127.0.0.1', "address for rerun.mode 'serve'", read_only=True),
+    P('rerun.decimation', 3, 'log every n-th step', (1, 1000)),
+    P('rerun.max_strands', 300, 'strands logged per frame (evenly picked)', (0, 100000)),
+)
+del P
+
+BY_NAME = {p.name: p for p in PARAMETERS}
+
+
+def defaults() -> dict:
+    """All parameters at their defaults, as a flat ``{name: value}`` dict."""
+    return {p.name: p.default for p in PARAMETERS}
+
+
+def validate(values: dict) -> dict:
+    """Check a flat dict of overrides; return the full dict or raise ``ValueError``."""
+    merged = defaults()
+    for name, value in values.items():
+        if name not in BY_NAME:
+            raise ValueError(f"unknown parameter '{name}'")
+        param = BY_NAME[name]
+        reason = param.check(value)
+        if reason is not None:
+            raise ValueError(reason)
+        merged[name] = float(value) if isinstance(param.default, float) else value
+    return merged

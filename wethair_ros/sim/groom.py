@@ -1,0 +1,142 @@
+"""Grooms: the rest shape of every strand, in the head frame.
+
+A groom is ``(rest_local, strand_offset, strand_count)``: particle positions in the head frame,
+root first, strand by strand. Three sources: the paper's two-strand scene (figs. 3 and 4), a
+scalp cap of strands rooted on a Fibonacci lattice, and Cem Yuksel's ``.hair`` files.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Groom:
+    """Rest shape of all strands in the head frame."""
+
+    rest_local: np.ndarray      # (N, 3)
+    strand_offset: np.ndarray   # (S,) int32
+    strand_count: np.ndarray    # (S,) int32
+    collide_with_head: bool = True
+
+    @property
+    def n_strands(self):
+        """Number of strands."""
+        return len(self.strand_count)
+
+
+def uniform_layout(n_strands, m):
+    """Offsets and counts of ``n_strands`` strands of ``m`` particles each."""
+    counts = np.full(n_strands, m, dtype=np.int32)
+    offsets = (np.arange(n_strands, dtype=np.int32) * m).astype(np.int32)
+    return offsets, counts
+
+
+def two_strands(particles=9, length=0.25, gap=0.006, root_height=0.0):
+    """The paper's scene of figs. 3 and 4: two parallel strands hanging from a bar.
+
+    The roots sit ``gap`` apart on the x axis of the head frame; there is no head to collide
+    with (the paper's scene has none), so ``collide_with_head`` is False.
+    """
+    z = root_height - np.linspace(0.0, length, particles)
+    strands = [np.column_stack([np.full(particles, sx), np.zeros(particles), z])
+               for sx in (-gap / 2, gap / 2)]
+    offsets, counts = uniform_layout(2, particles)
+    return Groom(np.concatenate(strands), offsets, counts, collide_with_head=False)
+
+
+def fibonacci_cap(n, cap_angle_deg):
+    """``n`` unit vectors spread evenly over the cap within ``cap_angle_deg`` of +z."""
+    cos_max = np.cos(np.radians(cap_angle_deg))
+    k = np.arange(n) + 0.5
+    cos_theta = 1.0 - k / n * (1.0 - cos_max)          # equal-area bands
+    sin_theta = np.sqrt(np.maximum(0.0, 1.0 - cos_theta ** 2))
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))             # golden angle
+    return np.column_stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta])
+
+
+def _perpendicular_frame(d):
+    """Two unit vectors orthogonal to unit vector ``d`` and to each other."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(d[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
+    u = np.cross(d, helper)
+    u /= np.linalg.norm(u)
+    return u, np.cross(d, u)
+
+
+def _grow_strand(root, normal, semi_axes, length, m, rng, droop=0.35):
+    """Grow one strand from ``root``: out along the scalp normal, then combed down by gravity,
+    kept outside the head ellipsoid (the rest shape must not start in collision)."""
+    seg = length / (m - 1)
+    pts = np.empty((m, 3))
+    pts[0] = root
+    d = normal + 0.15 * rng.standard_normal(3)
+    d /= np.linalg.norm(d)
+    down = np.array([0.0, 0.0, -1.0])
+    for i in range(1, m):
+        d = d + droop * down
+        d /= np.linalg.norm(d)
+        q = pts[i - 1] + seg * d
+        for _ in range(50):               # slide along the head instead of into it
+            s = np.linalg.norm(q / semi_axes)
+            if s >= 1.0:
+                break
+            d = q / s - pts[i - 1]
+            d /= np.linalg.norm(d)
+            q = pts[i - 1] + seg * d
+        pts[i] = q
+    return pts
+
+
+def _add_curl(pts, radius, turns):
+    """Wind a helix of ``radius`` around the strand's centreline (root stays put)."""
+    m = len(pts)
+    out = pts.copy()
+    t = np.linspace(0.0, 1.0, m)
+    for i in range(1, m):
+        d = pts[min(i + 1, m - 1)] - pts[i - 1]
+        d /= np.linalg.norm(d)
+        u, w = _perpendicular_frame(d)
+        phi = 2.0 * np.pi * turns * t[i]
+        ramp = min(1.0, 4.0 * t[i])           # grow the curl in, so the root is not kinked
+        out[i] = pts[i] + ramp * radius * (np.cos(phi) * u + np.sin(phi) * w - u)
+    return out
+
+
+def scalp_cap(n_strands, particles, length, head_radius, scale_x=1.0, scale_y=1.0,
+              cap_angle_deg=110.0, hair_radius=0.001, curl_radius=0.0, curl_turns=3.0, seed=7):
+    """Strands rooted on an ellipsoidal cap (Fibonacci lattice), combed down, seeded."""
+    rng = np.random.default_rng(seed)
+    semi = head_radius * np.array([scale_x, scale_y, 1.0])
+    collide = semi + hair_radius                     # the surface hair particles touch
+    dirs = fibonacci_cap(n_strands, cap_angle_deg)
+    strands = []
+    for dvec in dirs:
+        root = dvec / np.linalg.norm(dvec / collide)     # on the collision surface
+        normal = root / collide ** 2
+        normal /= np.linalg.norm(normal)
+        strand_len = length * (1.0 + 0.05 * rng.uniform(-1.0, 1.0))
+        pts = _grow_strand(root, normal, collide * (1.0 + 1e-6), strand_len, particles, rng)
+        if curl_radius > 0.0:
+            pts = _add_curl(pts, curl_radius, curl_turns)
+        strands.append(pts)
+    offsets, counts = uniform_layout(n_strands, particles)
+    return Groom(np.concatenate(strands), offsets, counts, collide_with_head=True)
+
+
+def from_params(params):
+    """The groom named by the flat parameter dict (see ``wethair_ros.parameters``)."""
+    kind = params['groom.kind']
+    m = params['groom.particles_per_strand']
+    if kind == 'two_strands':
+        return two_strands(particles=m, length=params['groom.length'])
+    if kind == 'scalp':
+        return scalp_cap(params['groom.strands'], m, params['groom.length'],
+                         params['head.radius'], params['head.scale_x'], params['head.scale_y'],
+                         params['groom.cap_angle_deg'], params['groom.hair_radius'],
+                         params['groom.curl_radius'], params['groom.curl_turns'],
+                         params['groom.seed'])
+    if kind == 'file':
+        from .hairfile import load_groom
+        rest_local, offsets, counts = load_groom(params['groom.file'], m)
+        return Groom(rest_local, offsets, counts, collide_with_head=True)
+    raise ValueError(f"unknown groom.kind '{kind}'")

@@ -1,0 +1,348 @@
+"""Water that moves: absorption, transport along strands, dripping at the tips, drying.
+
+The paper gives each porous hair particle a saturation ``S`` in [0, 1] and raises it toward the
+tips of wet hair (fig. 1b); METHOD.md §4 adds what the literature does with it. Per particle
+``i`` (all rates in 1/s, every step of length ``dt``):
+
+* Target (fig. 1b): the wetness command ``w`` sets ``T_i = w * arc_i ** tip_exponent``, roots
+  drier, tips wetter (``tip_exponent = 0``: uniform; ``0 ** 0 = 1``).
+* Absorption and drying, solved exactly: ``dS/dt = a (T - S)`` while ``S < T`` (absorption only
+  raises ``S``; the water comes from outside and is counted as absorbed) and ``- e S`` always
+  (evaporation). The solution is exponential, so it does not depend on ``dt``; when drying
+  carries ``S`` below ``T`` inside a step, the crossing time is solved for too.
+* Transport along the strand, per segment ``(i, i+1)``, conservative (what leaves ``i`` enters
+  ``i+1``), as a water flux in kg/s:
+
+  - diffusion ``q = k_d * c * d0^2 / L * (S_i - S_{i+1})``, i.e. a fibre diffusivity
+    ``k_d d0^2``, so that on evenly spaced particles ``dS_i/dt = k_d (S_{i-1} - 2 S_i +
+    S_{i+1})``;
+  - gravity ``q = k_g * c * d0 * slope * S_up * (1 - S_down)``: water runs downhill along the
+    segment (toward the tip when the tip is lower, toward the root when the strand points up),
+    ``slope = (z_up - z_down) / |x_{i+1} - x_i|`` from the current positions, gravity along
+    -z. The factor ``1 - S_down`` is the room left below, so transport never overfills.
+
+  Integrated with explicit substeps no longer than ``CFL / (k_d max_i G^d_i + k_g max_i
+  G^g_i)``, where ``G_i`` is the sum of particle ``i``'s segment conductances divided by its
+  capacity. With that bound each substep is a convex combination of ``S`` and of ``1 - S``, so
+  ``S`` stays in [0, 1] for any ``dt`` and any rate, without clipping water away.
+* Dripping: a tip above ``wetness.capacity`` (a saturation) loses the excess, counted as
+  dripped. The dripped water of each tip is gathered into drops of ``drop_mass`` kg (default
+  0.05 g, a real drop); ``drips`` counts whole drops, so the count does not depend on ``dt``.
+* Water stored in particle ``i`` is ``S_i * C_i`` kg, with ``C_i = c * (L_i + L_{i+1}) / 2``
+  (its share of the strand: half of each neighbouring rest segment, roots and tips included) and
+  ``c = water_per_metre`` kg/m (default: the dry mass of one mean segment per ``d0`` of strand,
+  so that a soaked strand holds about its dry mass in water, matching ``mass_gain = 1``).
+* Mass, stiffness and damping follow ``S`` (METHOD.md §4): ``mass = mass_dry (1 + mass_gain
+  S)``, ``stiffness_scale = 1 + stiffness_gain S``, ``damping_scale = 1 + damping_gain S``.
+  ``S`` itself changes continuously in time, so these never jump.
+
+Water balance: ``absorbed - dripped - evaporated = change of stored water`` (kg), exactly up to
+round-off. Stored water is always recomputed from ``state.saturation``, so an external
+conservative exchange between calls (diffusion across touching strands in ``cohesion``) keeps
+the balance. Round-off that puts ``S`` a hair outside [0, 1] (from here or from outside) is
+clamped with its water counted (above 1: dripped, below 0: absorbed).
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from .. import parameters
+
+CFL = 0.5             # fraction of the positivity limit one transport substep may use
+DROP_MASS = 5e-5      # kg, one drop of water (0.05 mL)
+MIN_SEGMENT = 0.1     # diffusion conductance uses segment lengths of at least this * d0
+
+
+class WetnessRates(NamedTuple):
+    """The ``wetness.*`` parameters the pass needs (field = parameter name without prefix)."""
+
+    tip_exponent: float
+    absorption_rate: float   # 1/s
+    drying_rate: float       # 1/s
+    diffusion_along: float   # 1/s
+    gravity_flow: float      # 1/s per unit of downward slope
+    capacity: float          # saturation above which a tip drips
+    mass_gain: float
+    stiffness_gain: float
+    damping_gain: float
+
+    @classmethod
+    def from_params(cls, params=None):
+        """Rates from a flat parameter dict (missing names take their defaults)."""
+        values = parameters.defaults()
+        values.update(params or {})
+        return cls(*(float(values['wetness.' + name]) for name in cls._fields))
+
+
+# --- exact local solution: absorption toward the target and evaporation -----------------------
+@njit(cache=True)
+def _absorb_and_dry(s0, target, absorb, dry, h):
+    """Exact ``S(h)`` of ``dS/dt = absorb (T - S) [S < T] - dry S``; returns (S, evaporated)."""
+    s = s0
+    rest = h
+    evaporated = 0.0
+    if s0 >= target:
+        # Absorption is off until drying brings S down to the target (crossing time t_c).
+        if dry > 0.0 and target > 0.0 and s0 * math.exp(-dry * h) < target:
+            rest = h - math.log(s0 / target) / dry
+            evaporated = s0 - target
+            s = target
+        else:
+            s = s0 * math.exp(-dry * h)
+            return s, s0 - s
+    rate = absorb + dry
+    if rate > 0.0:
+        s_eq = absorb * target / rate
+        one_minus_e = -math.expm1(-rate * rest)
+        integral = s_eq * rest + (s - s_eq) * one_minus_e / rate    # of S over the rest
+        evaporated += dry * integral
+        s = s + (s_eq - s) * one_minus_e
+    return s, evaporated
+
+
+def _absorb_and_dry_reference(s0, target, absorb, dry, h):
+    """NumPy version of ``_absorb_and_dry`` over arrays."""
+    with np.errstate(divide='ignore', invalid='ignore'):
+        above = s0 >= target
+        decayed = s0 * np.exp(-dry * h)
+        crosses = above & (dry > 0.0) & (target > 0.0) & (decayed < target)
+        t_cross = np.where(crosses, np.log(np.where(crosses, s0 / target, 1.0)) / max(dry, 1e-300),
+                           0.0)
+        rest = np.where(crosses, h - t_cross, h)
+        s = np.where(crosses, target, s0)
+        evaporated = np.where(crosses, s0 - target, 0.0)
+        rate = absorb + dry
+        if rate > 0.0:
+            s_eq = absorb * target / rate
+            one_minus_e = -np.expm1(-rate * rest)
+            integral = s_eq * rest + (s - s_eq) * one_minus_e / rate
+            s_absorb = s + (s_eq - s) * one_minus_e
+            evap_absorb = evaporated + dry * integral
+        else:
+            s_absorb, evap_absorb = s, evaporated
+    only_dry = above & ~crosses
+    s_new = np.where(only_dry, decayed, s_absorb)
+    evaporated = np.where(only_dry, s0 - decayed, evap_absorb)
+    return s_new, evaporated
+
+
+# --- transport along a strand -----------------------------------------------------------------
+@njit(cache=True)
+def _segment_flux(sat, x, cond_diff, cond_grav, i, diffusion, gravity_flow):
+    """Water flux (kg/s) from particle ``i`` to ``i+1``: diffusion plus downhill flow."""
+    j = i + 1
+    q = diffusion * cond_diff[i] * (sat[i] - sat[j])
+    dx = x[j, 0] - x[i, 0]
+    dy = x[j, 1] - x[i, 1]
+    dz = x[i, 2] - x[j, 2]              # > 0 when i+1 is lower
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if length > 0.0 and gravity_flow > 0.0:
+        slope = dz / length
+        if slope > 0.0:
+            q += gravity_flow * cond_grav[i] * slope * sat[i] * (1.0 - sat[j])
+        else:
+            q += gravity_flow * cond_grav[i] * slope * sat[j] * (1.0 - sat[i])
+    return q
+
+
+@njit(cache=True, parallel=True)
+def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand_offset,
+                       strand_count, mass_dry, mass, stiffness_scale, damping_scale, flux,
+                       drip_pending, strand_absorbed, strand_dripped, strand_evaporated,
+                       strand_drops, target_wetness, h, n_sub, tip_exponent, absorb, dry,
+                       diffusion, gravity_flow, capacity, mass_gain, stiffness_gain,
+                       damping_gain, drop_mass):
+    for s in prange(strand_offset.shape[0]):
+        first = strand_offset[s]
+        end = first + strand_count[s]
+        tip = end - 1
+        absorbed = 0.0
+        dripped = 0.0
+        evaporated = 0.0
+        for i in range(first, end):     # round-off guard, water counted
+            if sat[i] > 1.0:
+                dripped += (sat[i] - 1.0) * water_capacity[i]
+                sat[i] = 1.0
+            elif sat[i] < 0.0:
+                absorbed -= sat[i] * water_capacity[i]
+                sat[i] = 0.0
+        for _ in range(n_sub):
+            _local_half(sat, water_capacity, arc, first, end, target_wetness, tip_exponent,
+                        absorb, dry, 0.5 * h, local_water)
+            absorbed += local_water[0]
+            evaporated += local_water[1]
+            for i in range(first, end):
+                sat_start[i] = sat[i]
+            _transport_euler(sat, water_capacity, cond_diff, cond_grav, x, flux, first, tip,
+                             h, diffusion, gravity_flow)
+            _transport_euler(sat, water_capacity, cond_diff, cond_grav, x, flux, first, tip,
+                             h, diffusion, gravity_flow)
+            for i in range(first, end):
+                sat[i] = 0.5 * (sat_start[i] + sat[i])      # SSP-RK2 (Heun)
+            for i in range(first, end):
+                if sat[i] > 1.0:
+                    dripped += (sat[i] - 1.0) * water_capacity[i]
+                    sat[i] = 1.0
+                elif sat[i] < 0.0:
+                    absorbed -= sat[i] * water_capacity[i]
+                    sat[i] = 0.0
+            _local_half(sat, water_capacity, arc, first, end, target_wetness, tip_exponent,
+                        absorb, dry, 0.5 * h, local_water)
+            absorbed += local_water[0]
+            evaporated += local_water[1]
+            if sat[tip] > capacity:
+                excess = (sat[tip] - capacity) * water_capacity[tip]
+                dripped += excess
+                drip_pending[s] += excess
+                sat[tip] = capacity
+        drops = math.floor(drip_pending[s] / drop_mass)
+        drip_pending[s] -= drops * drop_mass
+        strand_drops[s] = np.int64(drops)
+        strand_absorbed[s] = absorbed
+        strand_dripped[s] = dripped
+        strand_evaporated[s] = evaporated
+        for i in range(first, end):
+            mass[i] = mass_dry[i] * (1.0 + mass_gain * sat[i])
+            stiffness_scale[i] = 1.0 + stiffness_gain * sat[i]
+            damping_scale[i] = 1.0 + damping_gain * sat[i]
+
+
+class SaturationPass:
+    """Moves the water of ``state.saturation``; keeps the water balance in kg.
+
+    ``absorbed``, ``dripped``, ``evaporated`` (kg) and ``drips`` (whole drops of
+    ``drop_mass`` kg) are running totals since construction, so that ``absorbed - dripped -
+    evaporated == stored_water(state) - initial stored water`` at any time.
+    """
+
+    def __init__(self, state, water_per_metre=None, drop_mass=DROP_MASS):
+        n = state.n
+        d0 = state.d0
+        if water_per_metre is None:
+            water_per_metre = float(np.mean(state.mass_dry)) / d0
+        self.water_per_metre = float(water_per_metre)       # kg of water per metre at S = 1
+        self.drop_mass = float(drop_mass)
+
+        # Segment (i, i+1) is stored at index i; tips have none.
+        segment = np.zeros(n)
+        has_next = np.ones(n, dtype=np.bool_)
+        has_next[state.strand_offset + state.strand_count - 1] = False
+        segment[:-1][has_next[:-1]] = state.rest_length[1:][has_next[:-1]]
+        share = 0.5 * (state.rest_length + segment)
+        self.water_capacity = self.water_per_metre * share              # C_i, kg at S = 1
+        self.cond_diff = np.where(has_next, self.water_per_metre * d0 * d0
+                                  / np.maximum(segment, MIN_SEGMENT * d0), 0.0)
+        self.cond_grav = np.where(has_next, self.water_per_metre * d0, 0.0)
+        self._has_next = has_next
+        self._edges = np.flatnonzero(has_next)
+        self._tips = state.strand_offset + state.strand_count - 1
+        self.max_ratio_diff = self._max_ratio(self.cond_diff)
+        self.max_ratio_grav = self._max_ratio(self.cond_grav)
+
+        self.stiffness_scale = np.ones(n)
+        self.damping_scale = np.ones(n)
+        self.absorbed = 0.0
+        self.dripped = 0.0
+        self.evaporated = 0.0
+        self.drips = 0
+        self.substeps = 1                           # transport substeps of the last run
+        s = state.n_strands
+        self._flux = np.zeros(n)
+        self._drip_pending = np.zeros(s)            # kg dripped per tip, not yet a whole drop
+        self._strand_absorbed = np.zeros(s)
+        self._strand_dripped = np.zeros(s)
+        self._strand_evaporated = np.zeros(s)
+        self._strand_drops = np.zeros(s, dtype=np.int64)
+
+    def _max_ratio(self, conductance):
+        """max_i (sum of the conductances of i's segments) / C_i: the transport speed bound."""
+        total = conductance.copy()
+        total[1:] += conductance[:-1]               # segment (i-1, i); zero across strands
+        with np.errstate(divide='ignore', invalid='ignore'):
+            ratio = np.where(self.water_capacity > 0.0, total / self.water_capacity, 0.0)
+        return float(ratio.max()) if ratio.size else 0.0
+
+    def stored_water(self, state):
+        """Water held by all particles now (kg)."""
+        return float(np.dot(state.saturation, self.water_capacity))
+
+    def transport_substeps(self, dt, rates):
+        """Substeps keeping each explicit transport step within the positivity bound."""
+        speed = (rates.diffusion_along * self.max_ratio_diff
+                 + rates.gravity_flow * self.max_ratio_grav)
+        return max(1, int(math.ceil(dt * speed / CFL)))
+
+    def run(self, state, target_wetness, dt, rates):
+        """Advance the water by ``dt`` s toward ``target_wetness`` in [0, 1] (``WetnessRates``).
+
+        Writes ``state.saturation``, ``state.mass``, ``stiffness_scale`` and ``damping_scale``.
+        """
+        n_sub = self.transport_substeps(dt, rates)
+        self.substeps = n_sub
+        _saturation_kernel(
+            state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
+            state.arc, state.strand_offset, state.strand_count, state.mass_dry, state.mass,
+            self.stiffness_scale, self.damping_scale, self._flux, self._drip_pending,
+            self._strand_absorbed, self._strand_dripped, self._strand_evaporated,
+            self._strand_drops, float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent,
+            rates.absorption_rate, rates.drying_rate, rates.diffusion_along,
+            rates.gravity_flow, rates.capacity, rates.mass_gain, rates.stiffness_gain,
+            rates.damping_gain, self.drop_mass)
+        self.absorbed += float(self._strand_absorbed.sum())
+        self.dripped += float(self._strand_dripped.sum())
+        self.evaporated += float(self._strand_evaporated.sum())
+        self.drips += int(self._strand_drops.sum())
+
+    def run_reference(self, state, target_wetness, dt, rates):
+        """Plain NumPy version of ``run`` (same results to round-off; allocates)."""
+        sat, cap = state.saturation, self.water_capacity
+        n_sub = self.transport_substeps(dt, rates)
+        self.substeps = n_sub
+        h = dt / n_sub
+        absorbed = dripped = evaporated = 0.0
+        dripped, absorbed = self._clamp_reference(sat, dripped, absorbed)
+        target = target_wetness * state.arc ** rates.tip_exponent
+        edges, x = self._edges, state.x
+        step = x[edges + 1] - x[edges]
+        length = np.linalg.norm(step, axis=1)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            slope = np.where(length > 0.0, -step[:, 2] / length, 0.0)
+        if rates.gravity_flow <= 0.0:
+            slope[:] = 0.0
+        for _ in range(n_sub):
+            s_new, evap = _absorb_and_dry_reference(sat, target, rates.absorption_rate,
+                                                    rates.drying_rate, h)
+            evaporated += float(np.dot(evap, cap))
+            absorbed += float(np.dot(s_new - sat + evap, cap))
+            sat[:] = s_new
+            up, down = sat[edges], sat[edges + 1]
+            flow = np.where(slope > 0.0, up * (1.0 - down), down * (1.0 - up))
+            q = (rates.diffusion_along * self.cond_diff[edges] * (up - down)
+                 + rates.gravity_flow * self.cond_grav[edges] * slope * flow)
+            flux = h * q
+            sat[edges] -= flux / cap[edges]
+            sat[edges + 1] += flux / cap[edges + 1]
+            dripped, absorbed = self._clamp_reference(sat, dripped, absorbed)
+            excess = np.maximum(sat[self._tips] - rates.capacity, 0.0) * cap[self._tips]
+            dripped += float(excess.sum())
+            self._drip_pending += excess
+            sat[self._tips] = np.minimum(sat[self._tips], rates.capacity)
+        drops = np.floor(self._drip_pending / self.drop_mass)
+        self._drip_pending -= drops * self.drop_mass
+        self.drips += int(drops.sum())
+        self.absorbed += absorbed
+        self.dripped += dripped
+        self.evaporated += evaporated
+        state.mass[:] = state.mass_dry * (1.0 + rates.mass_gain * sat)
+        self.stiffness_scale[:] = 1.0 + rates.stiffness_gain * sat
+        self.damping_scale[:] = 1.0 + rates.damping_gain * sat
+
+    def _clamp_reference(self, sat, dripped, absorbed):
+        cap = self.water_capacity
+        dripped += float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
+        absorbed += float(np.dot(np.maximum(-sat, 0.0), cap))
+        np.clip(sat, 0.0, 1.0, out=sat)
+        return dripped, absorbed

@@ -1,0 +1,147 @@
+"""The facade: build a simulator from parameters, set the head pose, ``step(dt)``, read out.
+
+One step, in the paper's order (each pass lives in the module named after its concept)::
+
+    neighbours (spatial hash) -> density (eq. 3) -> cohesion (eqs. 1-2) -> saturation
+    -> DFTL substeps (predict, strand separation, follow-the-leader + head, velocities)
+    -> fault guard -> adaptive sampling (eq. 4) -> HairOutput
+
+Data flows one way: inputs (head pose, wetness target, parameters) -> state -> output.
+"""
+
+import time
+
+import numpy as np
+
+from . import dftl
+from .groom import from_params as groom_from_params
+from .head import Head
+from .state import HairState
+from .. import parameters
+
+MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
+STAGES = ('neighbours', 'density', 'cohesion', 'saturation', 'dftl', 'adaptive')
+
+
+class HairSimulator:
+    """Wet hair on a moving head. Not thread-safe; one owner calls it."""
+
+    def __init__(self, params=None, groom=None):
+        self.params = parameters.validate(params or {})
+        p = self.params
+        self.groom = groom if groom is not None else groom_from_params(p)
+        self.state = HairState(self.groom.rest_local, self.groom.strand_offset,
+                               self.groom.strand_count, p['groom.hair_radius'], MASS_DRY)
+        self.head = Head(p['head.radius'], p['head.scale_x'], p['head.scale_y'])
+        n, s = self.state.n, self.state.n_strands
+        self._stiffness_profile = np.empty(n)
+        self._stiffness = np.empty(n)
+        self._damping = np.empty(n)
+        self._bad = np.zeros(s, dtype=np.bool_)
+        self.stage_ms = dict.fromkeys(STAGES, 0.0)
+        self.step_ms = 0.0
+        self.steps = 0
+        self.sim_time = 0.0
+        self.strand_resets = 0
+        self.wetness_target = p['wetness.initial']
+        self._apply_params()
+        self.reset()
+
+    # --- inputs -------------------------------------------------------------------------------
+    def set_head_pose(self, position, quaternion):
+        """Pose the head reaches at the end of the next step; raises ``PoseError`` if unusable."""
+        self.head.set_target(position, quaternion)
+
+    def set_wetness(self, value):
+        """Wetness target in [0, 1]; raises ``ValueError`` otherwise."""
+        value = float(value)
+        if not (0.0 <= value <= 1.0):
+            raise ValueError(f'wetness must be in [0, 1], got {value}')
+        self.wetness_target = value
+
+    def update_params(self, changes):
+        """Apply live parameter changes (validated; read-only ones are refused)."""
+        for name in changes:
+            if parameters.BY_NAME[name].read_only if name in parameters.BY_NAME else False:
+                raise ValueError(f"parameter '{name}' is read-only")
+        self.params = parameters.validate({**self.params, **changes})
+        self._apply_params()
+
+    def _apply_params(self):
+        p = self.params
+        st = self.state
+        self._stiffness_profile[:] = (p['dynamics.stiffness_tip']
+                                      + (p['dynamics.stiffness_root']
+                                         - p['dynamics.stiffness_tip'])
+                                      * (1.0 - st.arc) ** p['dynamics.stiffness_exponent'])
+        self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
+        self._collide = bool(self.groom.collide_with_head)
+
+    # --- the step -----------------------------------------------------------------------------
+    def reset(self):
+        """All strands back to the rest pose at the head's current target pose, at rest."""
+        self.head.jump_to_target()
+        st = self.state
+        st.x[:] = self.head.to_world(st.rest_local)
+        st.x_prev[:] = st.x
+        st.p[:] = st.x
+        st.v[:] = 0.0
+        st.force[:] = 0.0
+        st.correction[:] = 0.0
+
+    def step(self, dt):
+        """Advance by ``dt`` seconds, moving the head from its pose to the target pose."""
+        if not (dt > 0.0 and np.isfinite(dt)):
+            raise ValueError(f'dt must be positive and finite, got {dt}')
+        t_start = time.perf_counter()
+        st = self.state
+        st.x_prev[:] = st.x
+        self._timed('dftl', self._dynamics, dt)
+        self._guard()
+        self.step_ms = (time.perf_counter() - t_start) * 1e3
+        self.steps += 1
+        self.sim_time += dt
+
+    def _timed(self, stage, fn, *args):
+        t0 = time.perf_counter()
+        fn(*args)
+        self.stage_ms[stage] = (time.perf_counter() - t0) * 1e3
+
+    def _dynamics(self, dt):
+        """DFTL substeps (METHOD.md §1) with the head moving from its pose to the target."""
+        p, st = self.params, self.state
+        substeps = p['substeps']
+        h = dt / substeps
+        np.copyto(self._stiffness, self._stiffness_profile)
+        self._damping.fill(p['dynamics.damping'])
+        for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
+            dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._stiffness,
+                         self._damping, st.strand_offset, st.strand_count, rot, trans, h,
+                         p['dynamics.gravity'])
+            dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,
+                                   st.strand_offset, st.strand_count, rot, trans,
+                                   self._collision_axes, self._collide)
+            dftl.update_velocities(st.x, st.v, st.p, st.correction, st.contact,
+                                   st.strand_offset, st.strand_count, rot, trans, rot_prev,
+                                   trans_prev, self._collision_axes, h,
+                                   p['dynamics.s_damp'], p['head.friction'])
+
+    def _guard(self):
+        st = self.state
+        dftl.reset_bad_strands(st.x, st.v, st.strand_offset, st.strand_count, st.rest_local,
+                               self.head.matrix(), self.head.position,
+                               self.params['dynamics.max_speed'], self._bad)
+        bad = int(np.count_nonzero(self._bad))
+        self.strand_resets += bad
+        return bad
+
+    # --- outputs ------------------------------------------------------------------------------
+    @property
+    def positions(self):
+        """Guide particle positions ``(N, 3)`` (a view; valid until the next step)."""
+        return self.state.x
+
+    def root_anchors(self):
+        """World positions of the roots' head-frame anchors under the current pose."""
+        st = self.state
+        return self.head.to_world(st.rest_local[st.strand_offset])
