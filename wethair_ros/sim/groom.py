@@ -63,15 +63,22 @@ def _perpendicular_frame(d):
     return u, np.cross(d, u)
 
 
-def _grow_strand(root, normal, semi_axes, length, m, rng, droop=0.35):
-    """Grow one strand from ``root``: out along the scalp normal, then combed down by gravity,
-    kept outside the head ellipsoid (the rest shape must not start in collision)."""
+def _grow_strand(root, normal, semi_axes, length, m, rng, lift=0.35, droop_per_m=12.0):
+    """Grow one strand from ``root``: leaving the scalp at a small angle (``lift``), combed
+    down the head, pulled toward -z, and kept outside the head ellipsoid (the rest shape must
+    not start in collision)."""
     seg = length / (m - 1)
+    down = np.array([0.0, 0.0, -1.0])
+    comb = down - np.dot(down, normal) * normal          # down the head, along the scalp
+    if np.linalg.norm(comb) < 1e-6:                      # at the crown: comb outward
+        comb = np.array([normal[0], normal[1], 0.0]) + 1e-3 * rng.standard_normal(3)
+        comb[2] = 0.0
+    comb /= np.linalg.norm(comb)
+    d = lift * normal + comb + 0.1 * rng.standard_normal(3)
+    d /= np.linalg.norm(d)
+    droop = droop_per_m * seg
     pts = np.empty((m, 3))
     pts[0] = root
-    d = normal + 0.15 * rng.standard_normal(3)
-    d /= np.linalg.norm(d)
-    down = np.array([0.0, 0.0, -1.0])
     for i in range(1, m):
         d = d + droop * down
         d /= np.linalg.norm(d)
@@ -83,7 +90,11 @@ def _grow_strand(root, normal, semi_axes, length, m, rng, droop=0.35):
             d = q / s - pts[i - 1]
             d /= np.linalg.norm(d)
             q = pts[i - 1] + seg * d
-        pts[i] = q
+        # Leave a small gap so that the rest shape is not in contact everywhere.
+        q = q * max(1.0, 1.002 / max(np.linalg.norm(q / semi_axes), 1e-12))
+        d = (q - pts[i - 1]) / np.linalg.norm(q - pts[i - 1])
+        pts[i] = pts[i - 1] + seg * d
+        pts[i] = pts[i] / min(1.0, np.linalg.norm(pts[i] / semi_axes))
     return pts
 
 

@@ -79,27 +79,31 @@ class WetnessRates(NamedTuple):
 
 # --- exact local solution: absorption toward the target and evaporation -----------------------
 @njit(cache=True)
-def _absorb_and_dry(s0, target, absorb, dry, h):
-    """Exact ``S(h)`` of ``dS/dt = absorb (T - S) [S < T] - dry S``; returns (S, evaporated)."""
+def _absorb_and_dry(s0, target, absorb, dry, h, decay, relax):
+    """Exact ``S(h)`` of ``dS/dt = absorb (T - S) [S < T] - dry S``; returns (S, evaporated).
+
+    ``decay = exp(-dry h)`` and ``relax = 1 - exp(-(absorb + dry) h)`` are passed in, computed
+    once per step for all particles.
+    """
     s = s0
     rest = h
     evaporated = 0.0
     if s0 >= target:
         # Absorption is off until drying brings S down to the target (crossing time t_c).
-        if dry > 0.0 and target > 0.0 and s0 * math.exp(-dry * h) < target:
+        if target > 0.0 and s0 * decay < target:
             rest = h - math.log(s0 / target) / dry
+            relax = -math.expm1(-(absorb + dry) * rest)
             evaporated = s0 - target
             s = target
         else:
-            s = s0 * math.exp(-dry * h)
+            s = s0 * decay
             return s, s0 - s
     rate = absorb + dry
     if rate > 0.0:
         s_eq = absorb * target / rate
-        one_minus_e = -math.expm1(-rate * rest)
-        integral = s_eq * rest + (s - s_eq) * one_minus_e / rate    # of S over the rest
+        integral = s_eq * rest + (s - s_eq) * relax / rate    # of S over the rest of the step
         evaporated += dry * integral
-        s = s + (s_eq - s) * one_minus_e
+        s = s + (s_eq - s) * relax
     return s, evaporated
 
 
@@ -129,29 +133,74 @@ def _absorb_and_dry_reference(s0, target, absorb, dry, h):
     return s_new, evaporated
 
 
+@njit(cache=True)
+def _absorb_and_dry_strand(sat, water_capacity, target, first, end, absorb, dry, h):
+    """Exact local step on particles first..end-1; returns (absorbed, evaporated) in kg."""
+    absorbed = 0.0
+    evaporated = 0.0
+    decay = math.exp(-dry * h)
+    relax = -math.expm1(-(absorb + dry) * h)
+    for i in range(first, end):
+        s_new, evap = _absorb_and_dry(sat[i], target[i], absorb, dry, h, decay, relax)
+        evaporated += evap * water_capacity[i]
+        absorbed += (s_new - sat[i] + evap) * water_capacity[i]
+        sat[i] = s_new
+    return absorbed, evaporated
+
+
 # --- transport along a strand -----------------------------------------------------------------
 @njit(cache=True)
-def _segment_flux(sat, x, cond_diff, cond_grav, i, diffusion, gravity_flow):
+def _downward_slope(x, i):
+    """Drop of segment (i, i+1) per unit length: > 0 when i+1 is lower (gravity along -z)."""
+    dx = x[i + 1, 0] - x[i, 0]
+    dy = x[i + 1, 1] - x[i, 1]
+    dz = x[i, 2] - x[i + 1, 2]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    return dz / length if length > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow):
     """Water flux (kg/s) from particle ``i`` to ``i+1``: diffusion plus downhill flow."""
     j = i + 1
     q = diffusion * cond_diff[i] * (sat[i] - sat[j])
-    dx = x[j, 0] - x[i, 0]
-    dy = x[j, 1] - x[i, 1]
-    dz = x[i, 2] - x[j, 2]              # > 0 when i+1 is lower
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    if length > 0.0 and gravity_flow > 0.0:
-        slope = dz / length
-        if slope > 0.0:
-            q += gravity_flow * cond_grav[i] * slope * sat[i] * (1.0 - sat[j])
-        else:
-            q += gravity_flow * cond_grav[i] * slope * sat[j] * (1.0 - sat[i])
+    if slope[i] > 0.0:
+        q += gravity_flow * cond_grav[i] * slope[i] * sat[i] * (1.0 - sat[j])
+    else:
+        q += gravity_flow * cond_grav[i] * slope[i] * sat[j] * (1.0 - sat[i])
     return q
+
+
+@njit(cache=True)
+def _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first, tip, h,
+                     diffusion, gravity_flow):
+    """One explicit step of the segment fluxes of a strand (conservative: -q at i, +q at i+1)."""
+    for i in range(first, tip):
+        flux[i] = h * _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow)
+    for i in range(first, tip):
+        sat[i] -= flux[i] / water_capacity[i]
+        sat[i + 1] += flux[i] / water_capacity[i + 1]
+
+
+@njit(cache=True)
+def _clamp_strand(sat, water_capacity, first, end):
+    """Round-off guard: S into [0, 1]; returns the water (dripped above 1, absorbed below 0)."""
+    dripped = 0.0
+    absorbed = 0.0
+    for i in range(first, end):
+        if sat[i] > 1.0:
+            dripped += (sat[i] - 1.0) * water_capacity[i]
+            sat[i] = 1.0
+        elif sat[i] < 0.0:
+            absorbed -= sat[i] * water_capacity[i]
+            sat[i] = 0.0
+    return dripped, absorbed
 
 
 @njit(cache=True, parallel=True)
 def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand_offset,
-                       strand_count, mass_dry, mass, stiffness_scale, damping_scale, flux,
-                       drip_pending, strand_absorbed, strand_dripped, strand_evaporated,
+                       strand_count, mass_dry, mass, stiffness_scale, damping_scale, target,
+                       slope, flux, sat_start, drip_pending, strand_absorbed, strand_dripped, strand_evaporated,
                        strand_drops, target_wetness, h, n_sub, tip_exponent, absorb, dry,
                        diffusion, gravity_flow, capacity, mass_gain, stiffness_gain,
                        damping_gain, drop_mass):
@@ -162,37 +211,31 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         absorbed = 0.0
         dripped = 0.0
         evaporated = 0.0
-        for i in range(first, end):     # round-off guard, water counted
-            if sat[i] > 1.0:
-                dripped += (sat[i] - 1.0) * water_capacity[i]
-                sat[i] = 1.0
-            elif sat[i] < 0.0:
-                absorbed -= sat[i] * water_capacity[i]
-                sat[i] = 0.0
+        for i in range(first, end):
+            target[i] = target_wetness * arc[i] ** tip_exponent          # fig. 1b profile
+        for i in range(first, tip):
+            slope[i] = _downward_slope(x, i) if gravity_flow > 0.0 else 0.0
+        dripped, absorbed = _clamp_strand(sat, water_capacity, first, end)
         for _ in range(n_sub):
-            _local_half(sat, water_capacity, arc, first, end, target_wetness, tip_exponent,
-                        absorb, dry, 0.5 * h, local_water)
-            absorbed += local_water[0]
-            evaporated += local_water[1]
+            gained, lost = _absorb_and_dry_strand(sat, water_capacity, target, first, end,
+                                                  absorb, dry, 0.5 * h)
+            absorbed += gained
+            evaporated += lost
             for i in range(first, end):
                 sat_start[i] = sat[i]
-            _transport_euler(sat, water_capacity, cond_diff, cond_grav, x, flux, first, tip,
-                             h, diffusion, gravity_flow)
-            _transport_euler(sat, water_capacity, cond_diff, cond_grav, x, flux, first, tip,
-                             h, diffusion, gravity_flow)
+            _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first,
+                             tip, h, diffusion, gravity_flow)
+            _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first,
+                             tip, h, diffusion, gravity_flow)
             for i in range(first, end):
                 sat[i] = 0.5 * (sat_start[i] + sat[i])      # SSP-RK2 (Heun)
-            for i in range(first, end):
-                if sat[i] > 1.0:
-                    dripped += (sat[i] - 1.0) * water_capacity[i]
-                    sat[i] = 1.0
-                elif sat[i] < 0.0:
-                    absorbed -= sat[i] * water_capacity[i]
-                    sat[i] = 0.0
-            _local_half(sat, water_capacity, arc, first, end, target_wetness, tip_exponent,
-                        absorb, dry, 0.5 * h, local_water)
-            absorbed += local_water[0]
-            evaporated += local_water[1]
+            spilled, filled = _clamp_strand(sat, water_capacity, first, end)
+            dripped += spilled
+            absorbed += filled
+            gained, lost = _absorb_and_dry_strand(sat, water_capacity, target, first, end,
+                                                  absorb, dry, 0.5 * h)
+            absorbed += gained
+            evaporated += lost
             if sat[tip] > capacity:
                 excess = (sat[tip] - capacity) * water_capacity[tip]
                 dripped += excess
@@ -251,6 +294,9 @@ class SaturationPass:
         self.substeps = 1                           # transport substeps of the last run
         s = state.n_strands
         self._flux = np.zeros(n)
+        self._target = np.zeros(n)
+        self._slope = np.zeros(n)
+        self._sat_start = np.zeros(n)
         self._drip_pending = np.zeros(s)            # kg dripped per tip, not yet a whole drop
         self._strand_absorbed = np.zeros(s)
         self._strand_dripped = np.zeros(s)
@@ -285,8 +331,8 @@ class SaturationPass:
         _saturation_kernel(
             state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
             state.arc, state.strand_offset, state.strand_count, state.mass_dry, state.mass,
-            self.stiffness_scale, self.damping_scale, self._flux, self._drip_pending,
-            self._strand_absorbed, self._strand_dripped, self._strand_evaporated,
+            self.stiffness_scale, self.damping_scale, self._target, self._slope, self._flux,
+            self._sat_start, self._drip_pending, self._strand_absorbed, self._strand_dripped, self._strand_evaporated,
             self._strand_drops, float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent,
             rates.absorption_rate, rates.drying_rate, rates.diffusion_along,
             rates.gravity_flow, rates.capacity, rates.mass_gain, rates.stiffness_gain,
@@ -298,51 +344,56 @@ class SaturationPass:
 
     def run_reference(self, state, target_wetness, dt, rates):
         """Plain NumPy version of ``run`` (same results to round-off; allocates)."""
-        sat, cap = state.saturation, self.water_capacity
+        sat, cap, tips = state.saturation, self.water_capacity, self._tips
         n_sub = self.transport_substeps(dt, rates)
         self.substeps = n_sub
         h = dt / n_sub
-        absorbed = dripped = evaporated = 0.0
-        dripped, absorbed = self._clamp_reference(sat, dripped, absorbed)
         target = target_wetness * state.arc ** rates.tip_exponent
-        edges, x = self._edges, state.x
-        step = x[edges + 1] - x[edges]
+        edges = self._edges
+        step = state.x[edges + 1] - state.x[edges]
         length = np.linalg.norm(step, axis=1)
         with np.errstate(divide='ignore', invalid='ignore'):
             slope = np.where(length > 0.0, -step[:, 2] / length, 0.0)
         if rates.gravity_flow <= 0.0:
             slope[:] = 0.0
-        for _ in range(n_sub):
+
+        def local(half):
             s_new, evap = _absorb_and_dry_reference(sat, target, rates.absorption_rate,
-                                                    rates.drying_rate, h)
-            evaporated += float(np.dot(evap, cap))
-            absorbed += float(np.dot(s_new - sat + evap, cap))
+                                                    rates.drying_rate, half)
+            self.evaporated += float(np.dot(evap, cap))
+            self.absorbed += float(np.dot(s_new - sat + evap, cap))
             sat[:] = s_new
+
+        def euler():
             up, down = sat[edges], sat[edges + 1]
             flow = np.where(slope > 0.0, up * (1.0 - down), down * (1.0 - up))
-            q = (rates.diffusion_along * self.cond_diff[edges] * (up - down)
-                 + rates.gravity_flow * self.cond_grav[edges] * slope * flow)
-            flux = h * q
+            flux = h * (rates.diffusion_along * self.cond_diff[edges] * (up - down)
+                        + rates.gravity_flow * self.cond_grav[edges] * slope * flow)
             sat[edges] -= flux / cap[edges]
             sat[edges + 1] += flux / cap[edges + 1]
-            dripped, absorbed = self._clamp_reference(sat, dripped, absorbed)
-            excess = np.maximum(sat[self._tips] - rates.capacity, 0.0) * cap[self._tips]
-            dripped += float(excess.sum())
+
+        self._clamp_reference(sat)
+        for _ in range(n_sub):
+            local(0.5 * h)
+            start = sat.copy()
+            euler()
+            euler()
+            sat[:] = 0.5 * (start + sat)
+            self._clamp_reference(sat)
+            local(0.5 * h)
+            excess = np.maximum(sat[tips] - rates.capacity, 0.0) * cap[tips]
+            self.dripped += float(excess.sum())
             self._drip_pending += excess
-            sat[self._tips] = np.minimum(sat[self._tips], rates.capacity)
+            sat[tips] = np.minimum(sat[tips], rates.capacity)
         drops = np.floor(self._drip_pending / self.drop_mass)
         self._drip_pending -= drops * self.drop_mass
         self.drips += int(drops.sum())
-        self.absorbed += absorbed
-        self.dripped += dripped
-        self.evaporated += evaporated
         state.mass[:] = state.mass_dry * (1.0 + rates.mass_gain * sat)
         self.stiffness_scale[:] = 1.0 + rates.stiffness_gain * sat
         self.damping_scale[:] = 1.0 + rates.damping_gain * sat
 
-    def _clamp_reference(self, sat, dripped, absorbed):
+    def _clamp_reference(self, sat):
         cap = self.water_capacity
-        dripped += float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
-        absorbed += float(np.dot(np.maximum(-sat, 0.0), cap))
+        self.dripped += float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
+        self.absorbed += float(np.dot(np.maximum(-sat, 0.0), cap))
         np.clip(sat, 0.0, 1.0, out=sat)
-        return dripped, absorbed
