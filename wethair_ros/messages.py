@@ -60,7 +60,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 DRY_RGB = (0.50, 0.33, 0.17)     # medium brown hair
 WET_RGB = (0.08, 0.12, 0.30)     # soaked: darker and bluish
-HEAD_RGBA = (0.87, 0.72, 0.60, 1.0)
+# float32-exact, so a deserialised message compares equal to a built one
+HEAD_RGBA = tuple(float(c) for c in np.array([0.87, 0.72, 0.60, 1.0], dtype=np.float32))
 PALETTE_LEVELS = 256             # saturation is quantised to this many colours
 
 
@@ -78,10 +79,12 @@ PACKED_RGB = (_RGB8[:, 0] << 16) | (_RGB8[:, 1] << 8) | _RGB8[:, 2]   # (256,) 0
 
 
 def saturation_level(saturation):
-    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; non-finite -> 0, dry)."""
-    s = np.nan_to_num(np.asarray(saturation, dtype=np.float64), nan=0.0, posinf=1.0,
-                      neginf=0.0)
-    return (np.clip(s, 0.0, 1.0) * (PALETTE_LEVELS - 1.0) + 0.5).astype(np.intp)
+    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; NaN -> 0, dry)."""
+    level = np.fmax(saturation, 0.0)          # fmax, unlike clip, maps NaN to 0
+    np.fmin(level, 1.0, out=level)
+    level *= PALETTE_LEVELS - 1.0
+    level += 0.5
+    return level.astype(np.intp)
 
 
 # --- hair/points -------------------------------------------------------------------------
@@ -113,13 +116,14 @@ def build_point_cloud(output, stamp, frame_id):
     ints[:, 5] = output.strand
     ints[:, 6] = output.refined        # little endian: the uint8 at byte 24, zeros after it
     ints[:, 7] = PACKED_RGB[saturation_level(output.saturation)]
-    floats = words[:, 0:5]
-    # The float64 sum of float32 values cannot overflow, so it is finite iff every value is.
-    if n and not math.isfinite(floats.sum(dtype=np.float64)):
-        words = words[np.isfinite(floats).all(axis=1)]
+    # One contiguous reduction detects any NaN or inf (the integer columns read as float32
+    # are small denormals, never NaN); a float32 overflow of the sum only costs the exact
+    # row check.
+    if n and not math.isfinite(np.add.reduce(words.reshape(-1))):
+        words = words[np.isfinite(words[:, 0:5]).all(axis=1)]
         n = words.shape[0]
     data = array.array('B')
-    data.frombytes(words)
+    data.frombytes(memoryview(words).cast('B'))
     msg = PointCloud2()
     msg.header = Header(stamp=stamp, frame_id=frame_id)
     msg.height = 1
@@ -129,7 +133,7 @@ def build_point_cloud(output, stamp, frame_id):
     msg.is_bigendian = False
     msg.point_step = POINT_STEP
     msg.row_step = POINT_STEP * n
-    msg.data = data
+    msg._data = data      # the generated setter would copy the 1.3 MB again (array('B', data))
     msg.is_dense = True
     return msg
 
@@ -200,33 +204,35 @@ def _line_list(output, max_strands, strands_per_marker):
     ``bounds`` (markers + 1,) so marker k holds ``ends[bounds[k]:bounds[k + 1]]``.
     """
     picked = drawn_strands(len(output.curve_count), max_strands)
-    n_markers = -(-len(picked) // strands_per_marker)
-    offset = output.curve_offset[picked].astype(np.int64)
-    segments = np.maximum(output.curve_count[picked].astype(np.int64) - 1, 0)
+    offset = output.curve_offset[picked].astype(np.intp)
+    segments = np.maximum(output.curve_count[picked].astype(np.intp) - 1, 0)
     first = np.cumsum(segments) - segments          # first segment of each drawn strand
-    total = int(segments.sum())
-    start = np.repeat(offset - first, segments) + np.arange(total)   # into curve_index
-    a = output.curve_index[start]
-    b = output.curve_index[start + 1]
-    marker_of_segment = np.repeat(np.arange(len(picked)) // strands_per_marker, segments)
+    total = int(first[-1] + segments[-1]) if len(picked) else 0
+    # Position in curve_index of the first end of every segment: offset of its strand + its
+    # number within the strand.
+    start = np.repeat(offset - first, segments)
+    start += np.arange(total)
+    pairs = np.lib.stride_tricks.sliding_window_view(output.curve_index, 2)
+    ends = np.take(pairs, start, axis=0).reshape(-1)        # a0, b0, a1, b1, ...
+    marker_start = np.arange(0, len(picked), strands_per_marker)
+    per_marker = np.add.reduceat(segments, marker_start) if len(picked) else segments
     positions = output.positions
-    if total and not math.isfinite(positions.sum()):
+    if total and not math.isfinite(np.add.reduce(positions, axis=None)):
         finite = np.isfinite(positions).all(axis=1)
-        keep = finite[a] & finite[b]
-        a, b, marker_of_segment = a[keep], b[keep], marker_of_segment[keep]
-    ends = np.empty(2 * len(a), dtype=np.intp)
-    ends[0::2] = a
-    ends[1::2] = b
-    per_marker = np.bincount(marker_of_segment, minlength=n_markers)[:n_markers]
-    bounds = np.zeros(n_markers + 1, dtype=np.intp)
+        keep = finite[ends[0::2]] & finite[ends[1::2]]
+        marker_of_segment = np.repeat(np.arange(len(picked)) // strands_per_marker, segments)
+        per_marker = np.bincount(marker_of_segment[keep], minlength=len(marker_start))
+        ends = ends.reshape(-1, 2)[keep].reshape(-1)
+    bounds = np.zeros(len(marker_start) + 1, dtype=np.intp)
     np.cumsum(2 * per_marker, out=bounds[1:])
     return ends, bounds
 
 
 def _line_vertices(output, ends):
-    """Positions (2M, 3) float64 and palette levels (2M,) of the segment ends."""
-    xyz = np.ascontiguousarray(np.take(output.positions, ends, axis=0), dtype='<f8')
-    return xyz, saturation_level(output.saturation)[ends]
+    """Positions (2M, 3) float64 and RGBA (2M, 4) float32 of the segment ends."""
+    xyz = np.take(output.positions, ends, axis=0).astype('<f8', copy=False)
+    level = np.take(saturation_level(output.saturation), ends)
+    return xyz, np.take(SATURATION_PALETTE, level, axis=0), level
 
 
 # --- hair/markers as CDR bytes (what the node publishes) ----------------------------------
@@ -307,8 +313,7 @@ def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, actio
 def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
                       strands_per_marker, line_width, padding=None):
     ends, bounds = _line_list(output, max_strands, strands_per_marker)
-    xyz, level = _line_vertices(output, ends)
-    rgba = SATURATION_PALETTE[level]
+    xyz, rgba, _ = _line_vertices(output, ends)
     count = len(bounds) - 1 + (head is not None)
     sec, nanosec = int(stamp.sec), int(stamp.nanosec)
     cdr = _CdrWriter(padding)
@@ -406,7 +411,7 @@ def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
     share one ``ColorRGBA`` object: treat the colours as read-only.
     """
     ends, bounds = _line_list(output, max_strands, strands_per_marker)
-    xyz, level = _line_vertices(output, ends)
+    xyz, _, level = _line_vertices(output, ends)
     count = len(bounds) - 1 + (head is not None)
     markers = _leading_markers(stamp, frame_id, head, count, previous_count)
     palette = [ColorRGBA(r=r, g=g, b=b, a=a) for r, g, b, a in SATURATION_PALETTE.tolist()]

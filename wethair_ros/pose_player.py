@@ -168,25 +168,28 @@ class PosePlayer(Node):
         except ValueError as e:
             return SetParametersResult(successful=False, reason=str(e))
         self.config = config
+        # Restart from time 0 now (or at the first tick if there was none yet).
+        now = None if self.start_time is None else self.get_clock().now()
         if motion is not None:
-            self.motion, self.motion_start = motion, None
+            self.motion, self.motion_start = motion, now
             self.get_logger().info(f"motion is now '{config['motion']}'")
         if schedule is not None:
-            self.schedule, self.schedule_start = schedule, None
+            self.schedule, self.schedule_start = schedule, now
         return SetParametersResult(successful=True)
 
     def _elapsed(self, now):
         """Seconds since the first tick; a clock that jumps back (sim time) restarts at 0."""
         if self.start_time is None or now < self.start_time:
             self.start_time = self.motion_start = self.schedule_start = now
-        if self.motion_start is None:
-            self.motion_start = now
-        if self.schedule_start is None:
-            self.schedule_start = now
         return (now - self.start_time).nanoseconds * 1e-9
 
     def motion_time(self, stamp):
-        """Motion time (s) of a message stamped ``stamp`` (builtin_interfaces/Time)."""
+        """Motion time (s) of a message stamped ``stamp`` (builtin_interfaces/Time).
+
+        Negative for messages of a motion replaced since; None before the first tick.
+        """
+        if self.motion_start is None:
+            return None
         stamp = Time.from_msg(stamp, clock_type=self.get_clock().clock_type)
         return (stamp - self.motion_start).nanoseconds * 1e-9
 

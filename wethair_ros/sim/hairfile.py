@@ -174,7 +174,7 @@ def write_hair(path, strands, info='', thickness=None, scale=1.0):
     flags = HAS_SEGMENTS | HAS_POINTS
     default_thickness = 0.0
     thickness_array = None
-    if np.ndim(thickness) == 0 and thickness is not None:
+    if isinstance(thickness, (int, float, np.number)):
         default_thickness = float(thickness) / scale
     elif thickness is not None:
         thickness_array = (np.concatenate([np.asarray(t, dtype=np.float64).reshape(-1)

@@ -21,10 +21,13 @@ tips of wet hair (fig. 1b); METHOD.md §4 adds what the literature does with it.
     ``slope = (z_up - z_down) / |x_{i+1} - x_i|`` from the current positions, gravity along
     -z. The factor ``1 - S_down`` is the room left below, so transport never overfills.
 
-  Integrated with explicit substeps no longer than ``CFL / (k_d max_i G^d_i + k_g max_i
-  G^g_i)``, where ``G_i`` is the sum of particle ``i``'s segment conductances divided by its
-  capacity. With that bound each substep is a convex combination of ``S`` and of ``1 - S``, so
-  ``S`` stays in [0, 1] for any ``dt`` and any rate, without clipping water away.
+  Integrated with explicit SSP-RK2 (Heun) substeps no longer than ``CFL / (k_d max_i G^d_i +
+  k_g max_i G^g_i)``, where ``G_i`` is the sum of particle ``i``'s segment conductances divided
+  by its capacity. Under that bound each Euler stage is a convex combination of ``S`` and of
+  ``1 - S``, so ``S`` stays in [0, 1] for any ``dt`` and any rate without clipping water away;
+  Heun averages two such stages, so it keeps the bound and is second order.
+* One substep ``h`` (Strang splitting, second order): local ``h/2``, transport ``h``, local
+  ``h/2``, then the tip drips. At 60 Hz with the default rates one substep is enough.
 * Dripping: a tip above ``wetness.capacity`` (a saturation) loses the excess, counted as
   dripped. The dripped water of each tip is gathered into drops of ``drop_mass`` kg (default
   0.05 g, a real drop); ``drips`` counts whole drops, so the count does not depend on ``dt``.
@@ -108,7 +111,7 @@ def _absorb_and_dry(s0, target, absorb, dry, h, decay, relax):
 
 
 def _absorb_and_dry_reference(s0, target, absorb, dry, h):
-    """NumPy version of ``_absorb_and_dry`` over arrays."""
+    """Vectorised ``_absorb_and_dry`` for the NumPy reference."""
     with np.errstate(divide='ignore', invalid='ignore'):
         above = s0 >= target
         decayed = s0 * np.exp(-dry * h)
@@ -200,16 +203,14 @@ def _clamp_strand(sat, water_capacity, first, end):
 @njit(cache=True, parallel=True)
 def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand_offset,
                        strand_count, mass_dry, mass, stiffness_scale, damping_scale, target,
-                       slope, flux, sat_start, drip_pending, strand_absorbed, strand_dripped, strand_evaporated,
-                       strand_drops, target_wetness, h, n_sub, tip_exponent, absorb, dry,
+                       slope, flux, sat_start, drip_pending, strand_water, strand_drops,
+                       target_wetness, h, n_sub, tip_exponent, absorb, dry,
                        diffusion, gravity_flow, capacity, mass_gain, stiffness_gain,
                        damping_gain, drop_mass):
     for s in prange(strand_offset.shape[0]):
         first = strand_offset[s]
         end = first + strand_count[s]
         tip = end - 1
-        absorbed = 0.0
-        dripped = 0.0
         evaporated = 0.0
         for i in range(first, end):
             target[i] = target_wetness * arc[i] ** tip_exponent          # fig. 1b profile
@@ -244,9 +245,9 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         drops = math.floor(drip_pending[s] / drop_mass)
         drip_pending[s] -= drops * drop_mass
         strand_drops[s] = np.int64(drops)
-        strand_absorbed[s] = absorbed
-        strand_dripped[s] = dripped
-        strand_evaporated[s] = evaporated
+        strand_water[s, 0] = absorbed
+        strand_water[s, 1] = dripped
+        strand_water[s, 2] = evaporated
         for i in range(first, end):
             mass[i] = mass_dry[i] * (1.0 + mass_gain * sat[i])
             stiffness_scale[i] = 1.0 + stiffness_gain * sat[i]
@@ -298,9 +299,8 @@ class SaturationPass:
         self._slope = np.zeros(n)
         self._sat_start = np.zeros(n)
         self._drip_pending = np.zeros(s)            # kg dripped per tip, not yet a whole drop
-        self._strand_absorbed = np.zeros(s)
-        self._strand_dripped = np.zeros(s)
-        self._strand_evaporated = np.zeros(s)
+        self._strand_water = np.zeros((s, 3))       # kg absorbed, dripped, evaporated
+        self._step_water = np.zeros(3)
         self._strand_drops = np.zeros(s, dtype=np.int64)
 
     def _max_ratio(self, conductance):
@@ -332,14 +332,14 @@ class SaturationPass:
             state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
             state.arc, state.strand_offset, state.strand_count, state.mass_dry, state.mass,
             self.stiffness_scale, self.damping_scale, self._target, self._slope, self._flux,
-            self._sat_start, self._drip_pending, self._strand_absorbed, self._strand_dripped, self._strand_evaporated,
-            self._strand_drops, float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent,
-            rates.absorption_rate, rates.drying_rate, rates.diffusion_along,
-            rates.gravity_flow, rates.capacity, rates.mass_gain, rates.stiffness_gain,
-            rates.damping_gain, self.drop_mass)
-        self.absorbed += float(self._strand_absorbed.sum())
-        self.dripped += float(self._strand_dripped.sum())
-        self.evaporated += float(self._strand_evaporated.sum())
+            self._sat_start, self._drip_pending, self._strand_water, self._strand_drops,
+            float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent, rates.absorption_rate,
+            rates.drying_rate, rates.diffusion_along, rates.gravity_flow, rates.capacity,
+            rates.mass_gain, rates.stiffness_gain, rates.damping_gain, self.drop_mass)
+        absorbed, dripped, evaporated = np.sum(self._strand_water, axis=0, out=self._step_water)
+        self.absorbed += float(absorbed)
+        self.dripped += float(dripped)
+        self.evaporated += float(evaporated)
         self.drips += int(self._strand_drops.sum())
 
     def run_reference(self, state, target_wetness, dt, rates):

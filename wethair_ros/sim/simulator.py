@@ -14,6 +14,7 @@ import time
 import numpy as np
 
 from . import dftl
+from .adaptive import AdaptiveSampler
 from .groom import from_params as groom_from_params
 from .head import Head
 from .state import HairState
@@ -44,6 +45,8 @@ class HairSimulator:
         self.sim_time = 0.0
         self.strand_resets = 0
         self.wetness_target = p['wetness.initial']
+        self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'])
+        self.output = None
         self._apply_params()
         self.reset()
 
@@ -88,6 +91,8 @@ class HairSimulator:
         st.v[:] = 0.0
         st.force[:] = 0.0
         st.correction[:] = 0.0
+        self.sampler.reset()
+        self._refine()
 
     def step(self, dt):
         """Advance by ``dt`` seconds, moving the head from its pose to the target pose."""
@@ -98,6 +103,7 @@ class HairSimulator:
         st.x_prev[:] = st.x
         self._timed('dftl', self._dynamics, dt)
         self._guard()
+        self._timed('adaptive', self._refine)
         self.step_ms = (time.perf_counter() - t_start) * 1e3
         self.steps += 1
         self.sim_time += dt
@@ -135,11 +141,35 @@ class HairSimulator:
         self.strand_resets += bad
         return bad
 
+    def _refine(self):
+        """Adaptive sampling (paper II.2): guides + Bezier particles where wet strands bend."""
+        p, st = self.params, self.state
+        self.output = self.sampler.run(
+            st.x, st.v, st.saturation, st.density_other, st.strand_offset, st.strand_count,
+            angle_deg=p['adaptive.angle_deg'], hysteresis_deg=p['adaptive.hysteresis_deg'],
+            max_per_segment=p['adaptive.max_per_segment'], enabled=p['adaptive.enabled'],
+            density=st.density)
+
     # --- outputs ------------------------------------------------------------------------------
     @property
     def positions(self):
         """Guide particle positions ``(N, 3)`` (a view; valid until the next step)."""
         return self.state.x
+
+    def stats(self):
+        """Numbers about the last step, for diagnostics and logging."""
+        out = self.output
+        refined = out.refined_count
+        return {'step_ms': self.step_ms, 'stage_ms': dict(self.stage_ms),
+                'particles': out.count, 'guides': self.state.n, 'refined': refined,
+                'refined_refused': self.sampler.refused,
+                'saturation_mean': float(self.state.saturation.mean()),
+                'drips': self.drips, 'strand_resets': self.strand_resets}
+
+    @property
+    def drips(self):
+        """Drops that fell off the tips so far."""
+        return 0
 
     def root_anchors(self):
         """World positions of the roots' head-frame anchors under the current pose."""

@@ -1,0 +1,380 @@
+"""ROS 2 node ``wethair``: a thin adapter around ``wethair_ros.sim.HairSimulator``.
+
+Inputs (``head_pose``, ``wetness``, parameters) -> one simulator step per tick of a fixed-rate
+wall-clock timer -> outputs (``hair/points``, ``hair/markers``, ``/diagnostics``, Rerun).
+Every input is validated here; what is rejected is counted in the diagnostics and warned
+about (throttled). Nothing non-finite is ever published.
+"""
+
+import math
+import signal
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped
+import numpy as np
+from rcl_interfaces.msg import SetParametersResult
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+from rclpy.task import Future
+from rclpy.time import Time
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float32
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from wethair_ros import parameters
+from wethair_ros.messages import build_marker_array, build_point_cloud, HeadShape, marker_count
+from wethair_ros.rerun_log import RerunLogger
+from wethair_ros.ros_params import descriptor
+from wethair_ros.sim.head import checked_pose, PoseError
+from wethair_ros.sim.simulator import HairSimulator
+
+NODE_NAME = 'wethair'
+WARN_THROTTLE_S = 5.0
+NODE_LEVEL = ('rate_hz', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.')
+
+
+class ConfigError(ValueError):
+    """A parameter value the node cannot start with."""
+
+
+class WetHairNode(Node):
+    """Simulates wet hair on the head given by ``head_pose`` and publishes it."""
+
+    def __init__(self, **kwargs):
+        super().__init__(NODE_NAME, **kwargs)
+        self.config = self._declare_parameters()
+        self.rejected = {'pose_non_finite': 0, 'pose_zero_quaternion': 0, 'pose_frame': 0,
+                         'pose_stamp_backwards': 0, 'pose_stamp_future': 0,
+                         'wetness_non_finite': 0, 'wetness_clamped': 0}
+        self.teleports = 0
+        self.unpublished_non_finite = 0
+        self._pending_pose = None       # latest accepted (position, quaternion)
+        self._last_pose_stamp = None
+        self._last_position = None
+        self._teleport_pending = False
+        self.finished = Future()
+
+        self._build_simulator()
+        self._open_rerun()
+
+        self.points_pub = self.create_publisher(PointCloud2, 'hair/points', 1)
+        self.markers_pub = self.create_publisher(MarkerArray, 'hair/markers', 1)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(PoseStamped, 'head_pose', self._on_pose,
+                                 qos_profile_sensor_data)
+        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(Float32, 'wetness', self._on_wetness, reliable)
+        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.add_on_set_parameters_callback(self._check_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
+
+        # Wall-clock timers: the simulation keeps its own pace even with use_sim_time.
+        self._wall = Clock(clock_type=ClockType.STEADY_TIME)
+        self._step_timer = None
+        self._start_step_timer()
+        self._diag_timer = self.create_timer(self.config['diagnostics.period'],
+                                             self._publish_diagnostics, clock=self._wall)
+        self._previous_markers = None
+        self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
+        self.total_step_ms = 0.0
+        self.first_publish_time = None
+        self.start_time = time.monotonic()
+        self.get_logger().info(
+            f"simulating {self.sim.state.n_strands} strands x "
+            f"{self.config['groom.particles_per_strand']} particles at "
+            f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
+            f"'{self.config['frame_id']}'")
+
+    # --- set-up -------------------------------------------------------------------------------
+    def _declare_parameters(self):
+        config = {}
+        for param in parameters.PARAMETERS:
+            try:
+                value = self.declare_parameter(param.name, param.default,
+                                               descriptor(param)).value
+            except ParameterException as e:
+                raise ConfigError(f"parameter '{param.name}': {e}; allowed: "
+                                  f"{_allowed(param)}") from None
+            reason = param.check(value)
+            if reason is not None:
+                raise ConfigError(f'{reason}; allowed: {_allowed(param)}')
+            config[param.name] = float(value) if isinstance(param.default, float) else value
+        if config['groom.kind'] == 'file' and not config['groom.file']:
+            raise ConfigError("parameter 'groom.file' must name a .hair file when groom.kind "
+                              "is 'file'")
+        if not config['frame_id']:
+            raise ConfigError("parameter 'frame_id' must not be empty")
+        return config
+
+    def _build_simulator(self):
+        self.get_logger().info('compiling the numba kernels (seconds on the first run, then '
+                               'cached) ...')
+        t0 = time.monotonic()
+        try:
+            self.sim = HairSimulator(self.config)
+        except (OSError, ValueError) as e:   # a missing or corrupt hair file, a bad groom
+            raise ConfigError(str(e)) from None
+        self.sim.step(1.0 / self.config['rate_hz'])    # compiles every kernel of the step
+        self.sim.reset()
+        self.sim.steps, self.sim.sim_time = 0, 0.0
+        self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
+
+    def _open_rerun(self):
+        c = self.config
+        self.rerun = RerunLogger(
+            mode=c['rerun.mode'], path=c['rerun.path'], url=c['rerun.url'], bind=c['rerun.bind'],
+            decimation=c['rerun.decimation'], max_strands=c['rerun.max_strands'],
+            hair_radius=c['groom.hair_radius'], head_radius=c['head.radius'],
+            log_error=self.get_logger().error)
+        if self.rerun.active:
+            self.rerun.log_head_shape(self.sim.head.semi_axes)
+            self.get_logger().info(f"Rerun: {c['rerun.mode']} -> {self.rerun.target}")
+
+    def _start_step_timer(self):
+        if self._step_timer is not None:
+            self.destroy_timer(self._step_timer)
+        self._step_timer = self.create_timer(1.0 / self.config['rate_hz'], self._tick,
+                                             clock=self._wall)
+
+    # --- inputs -------------------------------------------------------------------------------
+    def _warn(self, text):
+        self.get_logger().warn(text, throttle_duration_sec=WARN_THROTTLE_S)
+
+    def _on_pose(self, msg):
+        c = self.config
+        frame = msg.header.frame_id
+        if c['pose.check_frame'] and frame and frame != c['frame_id']:
+            self.rejected['pose_frame'] += 1
+            self._warn(f"head_pose in frame '{frame}' rejected: the node works in "
+                       f"'{c['frame_id']}' (no tf lookup; set pose.check_frame false to accept)")
+            return
+        p, o = msg.pose.position, msg.pose.orientation
+        try:
+            position, quat = checked_pose((p.x, p.y, p.z), (o.x, o.y, o.z, o.w))
+        except PoseError as e:
+            key = 'pose_zero_quaternion' if 'zero' in str(e) else 'pose_non_finite'
+            self.rejected[key] += 1
+            self._warn(f'head_pose rejected: {e}')
+            return
+        stamp = Time.from_msg(msg.header.stamp, clock_type=self.get_clock().clock_type)
+        if stamp.nanoseconds > 0:
+            now = self.get_clock().now()
+            if (stamp - now).nanoseconds * 1e-9 > c['pose.max_future']:
+                self.rejected['pose_stamp_future'] += 1
+                self._warn(f"head_pose rejected: stamped {(stamp - now).nanoseconds * 1e-9:.3f} s "
+                           f"in the future (pose.max_future = {c['pose.max_future']} s)")
+                return
+            if self._last_pose_stamp is not None and stamp < self._last_pose_stamp:
+                self.rejected['pose_stamp_backwards'] += 1
+                self._warn('head_pose rejected: its stamp is older than the last pose')
+                return
+            self._last_pose_stamp = stamp
+        if (self._last_position is not None and c['pose.teleport_distance'] > 0.0
+                and np.linalg.norm(position - self._last_position) > c['pose.teleport_distance']):
+            self._teleport_pending = True
+        self._last_position = position
+        self._pending_pose = (position, quat)
+
+    def _on_wetness(self, msg):
+        value = float(msg.data)
+        if not math.isfinite(value):
+            self.rejected['wetness_non_finite'] += 1
+            self._warn(f'wetness {value} rejected: not a finite number')
+            return
+        if not 0.0 <= value <= 1.0:
+            self.rejected['wetness_clamped'] += 1
+            self._warn(f'wetness {value} is outside [0, 1]; clamped')
+            value = min(1.0, max(0.0, value))
+        self.sim.set_wetness(value)
+
+    def _on_reset(self, request, response):
+        self.sim.reset()
+        response.success = True
+        response.message = f'{self.sim.state.n_strands} strands reset to the rest pose'
+        self.get_logger().info(response.message)
+        return response
+
+    # --- parameters ---------------------------------------------------------------------------
+    def _check_parameters(self, params):
+        changes = {}
+        for p in params:
+            spec = parameters.BY_NAME.get(p.name)
+            if spec is None:
+                continue            # use_sim_time and the other parameters every node has
+            reason = spec.check(p.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
+            changes[p.name] = p.value
+        if changes.get('frame_id', 'x') == '':
+            return SetParametersResult(successful=False, reason="frame_id must not be empty")
+        return SetParametersResult(successful=True)
+
+    def _apply_parameters(self, params):
+        changes = {p.name: p.value for p in params if p.name in parameters.BY_NAME}
+        for name, value in changes.items():
+            self.config[name] = float(value) if isinstance(
+                parameters.BY_NAME[name].default, float) else value
+        sim_changes = {k: self.config[k] for k in changes if not k.startswith(NODE_LEVEL)}
+        if sim_changes:
+            self.sim.update_params(sim_changes)
+        if 'rate_hz' in changes:
+            self._start_step_timer()
+        if 'rerun.decimation' in changes:
+            self.rerun.decimation = self.config['rerun.decimation']
+        if 'rerun.max_strands' in changes:
+            self.rerun.max_strands = self.config['rerun.max_strands']
+        if 'diagnostics.period' in changes:
+            self.destroy_timer(self._diag_timer)
+            self._diag_timer = self.create_timer(self.config['diagnostics.period'],
+                                                 self._publish_diagnostics, clock=self._wall)
+
+    # --- the step -----------------------------------------------------------------------------
+    def _tick(self):
+        dt = 1.0 / self.config['rate_hz']
+        if self._pending_pose is not None:
+            self.sim.set_head_pose(*self._pending_pose)
+            if self._teleport_pending:
+                self._teleport_pending = False
+                self.teleports += 1
+                self.sim.reset()
+                self._warn('head_pose jumped further than pose.teleport_distance: strands '
+                           'reset at the new pose')
+        self.sim.step(dt)
+        self.total_step_ms += self.sim.step_ms
+        self._window['steps'] += 1
+        self._window['step_ms'] += self.sim.step_ms
+        self._publish(self.sim.steps)
+
+    def _publish(self, step):
+        c, out = self.config, self.sim.output
+        if not (np.isfinite(out.positions).all() and np.isfinite(out.saturation).all()
+                and np.isfinite(out.density).all()):
+            self.unpublished_non_finite += 1     # the fault guard should make this impossible
+            self._warn('non-finite particle state: nothing published this step')
+            return
+        stamp = self.get_clock().now().to_msg()
+        frame = c['frame_id']
+        if c['points.decimation'] and step % c['points.decimation'] == 0:
+            self.points_pub.publish(build_point_cloud(out, stamp, frame))
+            self._first_published()
+        if c['markers.decimation'] and step % c['markers.decimation'] == 0:
+            head = HeadShape(self.sim.head.position, self.sim.head.quaternion,
+                             self.sim.head.semi_axes)
+            self.markers_pub.publish(build_marker_array(
+                out, stamp, frame, head=head, max_strands=c['markers.max_strands'],
+                previous_count=self._previous_markers))
+            self._previous_markers = marker_count(self.sim.state.n_strands,
+                                                  c['markers.max_strands'])
+            self._first_published()
+        if self.rerun.active:
+            self.rerun.log_frame(step, self.sim.sim_time, self.get_clock().now().nanoseconds,
+                                 self.sim.head.position, self.sim.head.quaternion, out,
+                                 self.sim.stats())
+
+    def _first_published(self):
+        if self.first_publish_time is None:
+            self.first_publish_time = time.monotonic()
+
+    def _publish_diagnostics(self):
+        w = self._window
+        elapsed = max(time.monotonic() - w['t0'], 1e-9)
+        rate = w['steps'] / elapsed
+        mean_ms = w['step_ms'] / w['steps'] if w['steps'] else 0.0
+        self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
+        stats = self.sim.stats()
+        period_ms = 1e3 / self.config['rate_hz']
+        status = DiagnosticStatus(name=f'{self.get_name()}: wet hair simulation',
+                                  hardware_id=self.get_fully_qualified_name())
+        if mean_ms > period_ms:
+            status.level, status.message = DiagnosticStatus.WARN, 'slower than real time'
+        elif self.sim.strand_resets or self.unpublished_non_finite:
+            status.level, status.message = DiagnosticStatus.WARN, 'strands were reset'
+        else:
+            status.level, status.message = DiagnosticStatus.OK, 'running'
+        values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': self.config['rate_hz'],
+                  'particles': stats['particles'], 'guides': stats['guides'],
+                  'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
+                  'saturation_mean': stats['saturation_mean'], 'drips': stats['drips'],
+                  'strand_resets': self.sim.strand_resets, 'teleports': self.teleports,
+                  'unpublished_non_finite': self.unpublished_non_finite,
+                  'rejected_total': sum(self.rejected.values())}
+        values.update({f'stage_ms.{k}': v for k, v in stats['stage_ms'].items()})
+        values.update({f'rejected.{k}': v for k, v in self.rejected.items()})
+        status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
+        msg = DiagnosticArray(status=[status])
+        msg.header.stamp = self.get_clock().now().to_msg()
+        self.diag_pub.publish(msg)
+
+    # --- shutdown -----------------------------------------------------------------------------
+    def stop(self, why):
+        """Make ``main`` return (exit 0)."""
+        if not self.finished.done():
+            self.get_logger().info(f'stopping: {why}')
+            self.finished.set_result(why)
+
+    def summary(self):
+        """One line about the run, for the console at shutdown."""
+        steps = self.sim.steps
+        ms = self.total_step_ms / steps if steps else 0.0
+        out = self.sim.output
+        return (f'{steps} steps, {ms:.2f} ms per step, {out.count} particles '
+                f'({out.refined_count} refined), {sum(self.rejected.values())} inputs rejected, '
+                f'{self.sim.strand_resets} strand resets')
+
+    def close(self):
+        """Flush the Rerun sink (safe to call twice)."""
+        self.rerun.close()
+
+
+def _allowed(param):
+    if param.choices:
+        return 'one of ' + ', '.join(param.choices)
+    if param.range is not None:
+        return f'{param.type_name} in [{param.range[0]}, {param.range[1]}]'
+    return param.type_name
+
+
+def _fmt(value):
+    if isinstance(value, float):
+        return f'{value:.4g}'
+    return str(value)
+
+
+def main(args=None):
+    """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
+    # Our own SIGINT/SIGTERM handlers end the spin between callbacks, so that no callback
+    # runs into an already shut down context and the Rerun file is closed properly.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    status = 0
+    try:
+        node = WetHairNode()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, lambda n, frame: node.stop(signal.Signals(n).name))
+        rclpy.spin_until_future_complete(node, node.finished)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ConfigError as e:
+        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {e}')
+        status = 2
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if node is not None:
+            node.close()
+            rclpy.logging.get_logger(NODE_NAME).info(node.summary())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())
