@@ -4,8 +4,11 @@ Two wavy strands hang from roots 12 cm apart and draw together toward the tips, 
 about to clump (fig. 4c). Every joint bends by 25-38 degrees (condition 1: >= 10), the
 saturation is positive everywhere and rises toward the tips (condition 3), and the other-strand
 density (eq. 3, alpha = 4) rises toward the tips (condition 2: lower than the next particle's);
-the upper particles have no other-strand neighbour at all, which counts as the sparsest. The adaptive sampler adds the Bezier particles of eq. 4
-(fig. 4d); the paper reports 54 added particles for its pair. Writes ``docs/figure4.png``.
+the upper particles have no other-strand neighbour at all, which counts as the sparsest. The
+adaptive sampler adds the Bezier particles of eq. 4 (fig. 4d); the paper reports 54 added
+particles for its pair. With adaptive.angle_deg = 10 and max_per_segment = 3 each corner gets
+ceil(angle / 10) - 1 Bezier samples, plus the segment midpoints where the curves join.
+Writes ``docs/figure4.png``.
 
 Run: ``.venv/bin/python scripts/figure4.py``
 """
@@ -50,6 +53,7 @@ def density_other(x, owner):
 
 
 def main():
+    """Build the pair, refine it, print the counts and draw the figure."""
     a = strand(np.array([-0.06, 0.0, 0.0]), 0.0, TURNS_A)
     b = strand(np.array([0.06, 0.0, 0.0]), 0.0, TURNS_B)
     x = np.vstack((a, b))

@@ -162,6 +162,24 @@ def test_signal_to_a_running_player_exits_zero(ros, signum):
     assert 'Traceback' not in err
 
 
+def test_sigterm_ends_an_idle_player(ros):
+    # With use_sim_time and no /clock no timer ever fires: the signal alone must wake it.
+    context, executor = ros
+    probe = Probe(context)
+    executor.add_node(probe)
+    process = start_player('use_sim_time:=true')
+    try:
+        spin_until(executor, lambda: probe.count_publishers('head_pose') > 0)
+        process.send_signal(signal.SIGTERM)
+        assert process.wait(timeout=SAFETY_TIMEOUT) == 0
+    finally:
+        _, err = stop(process)
+        executor.remove_node(probe)
+        probe.destroy_node()
+    assert not probe.poses
+    assert 'Traceback' not in err
+
+
 def test_duration_ends_the_player_with_exit_zero(ros):
     context, executor = ros
     probe = Probe(context)

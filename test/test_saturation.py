@@ -74,6 +74,8 @@ def test_saturation_stays_in_unit_interval_under_extreme_rates(dt):
                 sp.run(state, target, dt, rates)
                 assert state.saturation.min() >= 0.0
                 assert state.saturation.max() <= 1.0
+    # The bounds come from the scheme, not from clipping: the guard moved only round-off.
+    assert sp.clamped <= 1e-12 * sp.absorbed
     assert balance_error(sp, state, stored0) <= 1e-9 * sp.absorbed
 
 
@@ -90,10 +92,10 @@ def test_water_balance_over_1000_steps_with_outside_exchange():
         c, s = np.cos(phi), np.sin(phi)
         state.x[:, 0] = c * rest[:, 0] - s * rest[:, 2]
         state.x[:, 2] = s * rest[:, 0] + c * rest[:, 2]
-        if step < 400:
-            target, rates = 1.0, rates._replace(drying_rate=0.02)
+        if step < 400:                             # soaked evenly: the tips drip
+            target, rates = 1.0, rates._replace(drying_rate=0.02, tip_exponent=0.0)
         elif step < 700:
-            target, rates = 0.3, rates._replace(drying_rate=0.3)
+            target, rates = 0.3, rates._replace(drying_rate=0.3, tip_exponent=1.0)
         else:
             target, rates = 0.0, rates._replace(drying_rate=1.0)
         sp.run(state, target, 1.0 / 60.0, rates)
@@ -134,8 +136,8 @@ def test_dry_hair_stays_exactly_dry():
 def test_soaked_hair_is_wetter_at_the_tips_and_drips():
     state = straight_strand_state([(0.0, 0.0, -1.0), (0.6, 0.0, -0.8), (0.8, 0.0, -0.6)], m=16)
     sp = SaturationPass(state)
-    for _ in range(60 * 60):                       # one minute under the shower
-        sp.run(state, 1.0, 1.0 / 60.0, DEFAULT)
+    for _ in range(3000):                          # five minutes under the shower
+        sp.run(state, 1.0, 0.1, DEFAULT)
     tips = state.strand_offset + state.strand_count - 1
     roots = state.strand_offset
     assert np.allclose(state.saturation[tips], DEFAULT.capacity)
@@ -246,7 +248,9 @@ def test_numba_matches_numpy_reference():
         passes.append(SaturationPass(state, drop_mass=1e-6))
     fast = DEFAULT._replace(absorption_rate=3.0, drying_rate=0.7, diffusion_along=4.0,
                             gravity_flow=6.0, tip_exponent=1.7, mass_gain=1.3)
-    schedule = [(0.9, 1.0 / 60.0, DEFAULT), (0.2, 0.05, fast), (0.7, 0.3, fast),
+    schedule = [(0.9, 1.0 / 60.0, DEFAULT), (1.0, 0.05, fast._replace(drying_rate=0.0)),
+                (0.2, 0.05, fast),
+                (0.7, 0.3, fast._replace(tip_exponent=0.0)),
                 (0.0, 1.0 / 30.0, fast)]
     for target, dt, rates in schedule:
         for _ in range(25):

@@ -46,9 +46,10 @@ need an object (tests, tools); it is still far too slow to publish every frame.
 import array
 import math
 import struct
+import threading
 from collections import deque
 from itertools import repeat
-from typing import NamedTuple, Optional, Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
@@ -90,6 +91,7 @@ def saturation_level(saturation):
 # --- hair/points -------------------------------------------------------------------------
 
 POINT_STEP = 32
+_ONE_BYTE = array.array('B', [0])
 POINT_DTYPE = np.dtype({
     'names': ['x', 'y', 'z', 'saturation', 'density', 'strand', 'refined', 'rgb'],
     'formats': ['<f4', '<f4', '<f4', '<f4', '<f4', '<u4', 'u1', '<f4'],
@@ -102,28 +104,38 @@ _POINT_FIELDS = (('x', 0, PointField.FLOAT32), ('y', 4, PointField.FLOAT32),
                  ('refined', 24, PointField.UINT8), ('rgb', 28, PointField.FLOAT32))
 
 
+def _fill_points(words, output):
+    """Write the points of ``output`` into ``words`` (K, 8) little-endian float32 words."""
+    with np.errstate(over='ignore'):      # beyond float32 range: inf, dropped by the caller
+        words[:, 0:3] = output.positions
+        words[:, 3] = output.saturation
+        words[:, 4] = output.density
+    ints = words.view('<u4')
+    ints[:, 5] = output.strand
+    ints[:, 6] = output.refined        # little endian: the uint8 at byte 24, zeros after it
+    ints[:, 7] = np.take(PACKED_RGB, saturation_level(output.saturation))
+
+
 def build_point_cloud(output, stamp, frame_id):
     """PointCloud2 of every particle of ``output`` (layout in the module docstring).
 
     ``stamp`` is a ``builtin_interfaces/Time``. Rows with a non-finite value are dropped.
     """
     n = output.count
-    words = np.zeros((n, POINT_STEP // 4), dtype='<f4')   # zeroed: padding bytes stay 0
-    words[:, 0:3] = output.positions
-    words[:, 3] = output.saturation
-    words[:, 4] = output.density
-    ints = words.view('<u4')
-    ints[:, 5] = output.strand
-    ints[:, 6] = output.refined        # little endian: the uint8 at byte 24, zeros after it
-    ints[:, 7] = PACKED_RGB[saturation_level(output.saturation)]
+    # The points are written straight into the message's array('B'): one allocation, no
+    # copy (fresh memory costs a page fault per 4 kB, which dominates a copy of 1.3 MB).
+    data = _ONE_BYTE * (n * POINT_STEP)
+    words = np.frombuffer(data, dtype='<f4').reshape(n, POINT_STEP // 4)
+    _fill_points(words, output)
     # One contiguous reduction detects any NaN or inf (the integer columns read as float32
     # are small denormals, never NaN); a float32 overflow of the sum only costs the exact
     # row check.
     if n and not math.isfinite(np.add.reduce(words.reshape(-1))):
         words = words[np.isfinite(words[:, 0:5]).all(axis=1)]
         n = words.shape[0]
-    data = array.array('B')
-    data.frombytes(memoryview(words).cast('B'))
+        data = array.array('B')
+        data.frombytes(memoryview(words).cast('B'))
+    del words              # release the buffer export, so the array stays resizable
     msg = PointCloud2()
     msg.header = Header(stamp=stamp, frame_id=frame_id)
     msg.height = 1
@@ -156,6 +168,9 @@ def decode_point_cloud(msg):
     row_bytes = msg.width * msg.point_step
     rows = raw[:msg.height * msg.row_step].reshape(msg.height, msg.row_step)[:, :row_bytes]
     return np.ascontiguousarray(rows).view(dtype).reshape(-1).copy()
+
+
+_scratch = threading.local()     # reused gather buffers of _line_vertices
 
 
 # --- hair/markers: layout shared by the fast and the reference builders --------------------
@@ -212,8 +227,11 @@ def _line_list(output, max_strands, strands_per_marker):
     # number within the strand.
     start = np.repeat(offset - first, segments)
     start += np.arange(total)
-    pairs = np.lib.stride_tricks.sliding_window_view(output.curve_index, 2)
-    ends = np.take(pairs, start, axis=0).reshape(-1)        # a0, b0, a1, b1, ...
+    if total:
+        pairs = np.lib.stride_tricks.sliding_window_view(output.curve_index, 2)
+        ends = np.take(pairs, start, axis=0).reshape(-1).astype(np.intp, copy=False)
+    else:
+        ends = np.zeros(0, dtype=np.intp)                   # a0, b0, a1, b1, ...
     marker_start = np.arange(0, len(picked), strands_per_marker)
     per_marker = np.add.reduceat(segments, marker_start) if len(picked) else segments
     positions = output.positions
@@ -228,11 +246,25 @@ def _line_list(output, max_strands, strands_per_marker):
     return ends, bounds
 
 
-def _line_vertices(output, ends):
-    """Positions (2M, 3) float64 and RGBA (2M, 4) float32 of the segment ends."""
-    xyz = np.take(output.positions, ends, axis=0).astype('<f8', copy=False)
+def _line_vertices(output, ends, reuse=False):
+    """Positions (2M, 3) float64, RGBA (2M, 4) float32 and palette levels of the ends.
+
+    With ``reuse`` the positions and colours go into per-thread buffers that only grow,
+    valid until the next call in the thread: fresh megabytes cost a page fault per 4 kB.
+    """
+    m = len(ends)
+    positions = output.positions.astype('<f8', copy=False)
     level = np.take(saturation_level(output.saturation), ends)
-    return xyz, np.take(SATURATION_PALETTE, level, axis=0), level
+    if not reuse:
+        return np.take(positions, ends, axis=0), np.take(SATURATION_PALETTE, level, axis=0), level
+    if getattr(_scratch, 'xyz', np.empty((0, 3))).shape[0] < m:
+        capacity = m + m // 4 + 1024
+        _scratch.xyz = np.empty((capacity, 3), dtype='<f8')
+        _scratch.rgba = np.empty((capacity, 4), dtype='<f4')
+    # mode='clip': with mode='raise' (the default) numpy gathers into a temporary first.
+    xyz = np.take(positions, ends, axis=0, out=_scratch.xyz[:m], mode='clip')
+    rgba = np.take(SATURATION_PALETTE, level, axis=0, out=_scratch.rgba[:m], mode='clip')
+    return xyz, rgba, level
 
 
 # --- hair/markers as CDR bytes (what the node publishes) ----------------------------------
@@ -243,8 +275,11 @@ _IDENTITY_POSE = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
 
 
 class _CdrWriter:
-    """Plain (XCDR1) little-endian CDR as Fast CDR writes it: every primitive aligned to its
-    size, counted from the end of the 4-byte encapsulation header."""
+    """Plain (XCDR1) little-endian CDR, as Fast CDR writes it.
+
+    Every primitive is aligned to its size, counted from the end of the 4-byte encapsulation
+    header; the padding is zero.
+    """
 
     def __init__(self, padding=None):
         self.parts = [_LITTLE_ENDIAN_CDR]
@@ -313,7 +348,7 @@ def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, actio
 def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
                       strands_per_marker, line_width, padding=None):
     ends, bounds = _line_list(output, max_strands, strands_per_marker)
-    xyz, rgba, _ = _line_vertices(output, ends)
+    xyz, rgba, _ = _line_vertices(output, ends, reuse=True)
     count = len(bounds) - 1 + (head is not None)
     sec, nanosec = int(stamp.sec), int(stamp.nanosec)
     cdr = _CdrWriter(padding)
@@ -357,8 +392,11 @@ _SET_CHECK = Point._check_fields.__set__
 
 
 def _point_objects(xyz):
-    """Point objects of the rows of ``xyz``, made at C speed: ``object.__new__`` plus slot
-    writes, skipping the generated ``__init__`` and property setters (that is all they do)."""
+    """Point objects of the rows of ``xyz``, made at C speed.
+
+    ``object.__new__`` plus slot writes, skipping the generated ``__init__`` and property
+    setters, which do nothing else (they only assert types when ``ROS_PYTHON_CHECK_FIELDS``).
+    """
     n = len(xyz)
     points = list(map(_new, repeat(Point, n)))
     x, y, z = xyz.T.tolist()
@@ -426,7 +464,7 @@ def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
 
 
 def _reference_colour(saturation):
-    """ColorRGBA of one saturation, computed directly (same formula as the palette)."""
+    """The colour of one saturation, computed directly (the palette's formula)."""
     s = float(saturation)
     level = int(min(max(s, 0.0), 1.0) * (PALETTE_LEVELS - 1.0) + 0.5) if math.isfinite(s) else 0
     t = level / (PALETTE_LEVELS - 1.0)

@@ -14,7 +14,6 @@ message naming the parameter when a parameter value is bad.
 """
 
 import math
-import signal
 import sys
 
 from geometry_msgs.msg import PoseStamped
@@ -129,7 +128,7 @@ class PosePlayer(Node):
         self.start_time = None
         self.motion_start = None
         self.schedule_start = None
-        # Done when the player should exit: duration reached or SIGTERM.
+        # Done when the player should exit (duration reached); signals shut rclpy down instead.
         self.finished = Future()
 
         self.pose_pub = self.create_publisher(PoseStamped, 'head_pose', qos_profile_sensor_data)
@@ -225,21 +224,23 @@ class PosePlayer(Node):
 
 def main(args=None):
     """Entry point of ``wethair_pose_player``; returns the exit status."""
-    # rclpy handles SIGINT (KeyboardInterrupt / ExternalShutdownException); SIGTERM is ours.
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.SIGINT)
+    # rclpy's own handlers for SIGINT and SIGTERM shut the context down and wake the executor
+    # even while it waits (a Python-level handler would only run at the next timer tick, never
+    # with use_sim_time and no /clock); spin then raises ExternalShutdownException or
+    # KeyboardInterrupt, both a clean exit.
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     node = None
     status = 0
     try:
         node = PosePlayer()
-        signal.signal(signal.SIGTERM, lambda signum, frame: node.finish('SIGTERM'))
         rclpy.spin_until_future_complete(node, node.finished)
     except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+        # Not the node's logger: its /rosout publisher died with the context.
+        rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
     except (ValueError, ParameterException) as e:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameter: {e}')
         status = 2
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

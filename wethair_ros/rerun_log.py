@@ -55,9 +55,14 @@ APPLICATION_ID = 'wethair_ros'
 
 GUIDE_COLOUR = (255, 220, 0)      # yellow, as the paper's figures draw guide particles
 REFINED_COLOUR = (230, 30, 30)    # red, as the paper's figures draw refined particles
-HEAD_COLOUR = (214, 178, 150)     # skin
-POINT_RADIUS_SCALE = 1.6          # particles drawn a bit thicker than the strand lines
+HEAD_COLOUR = (105, 105, 112)     # mannequin grey: dry sand, wet blue and yellow all stand out
+GUIDE_RADIUS_SCALE = 1.15         # guide beads just thicker than the strand line ...
+REFINED_RADIUS_SCALE = 1.7        # ... refined ones clearly thicker, so the few red ones show
 COLOUR_LEVELS = 16                # saturation bands along a strand
+SERVER_MEMORY_LIMIT = '512MiB'    # serve mode: oldest data dropped beyond this
+# Distinct, colour-blind friendly series colours (Okabe-Ito), assigned in order of appearance.
+SERIES_COLOURS = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167),
+                  (86, 180, 233), (213, 94, 0), (240, 228, 66), (200, 200, 200))
 
 # Dry -> wet colour map: dry hair light sand, damp teal, soaked deep blue (wet hair darkens).
 WETNESS_STOPS = np.array([0.0, 0.35, 0.7, 1.0])
@@ -195,7 +200,8 @@ class RerunLogger:
             self._fail(f"rerun mode '{mode}': {error}; Rerun logging is off")
             return
         self._rec.log('world', self._rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        self._rec.log('world/head', self._rr.TransformAxes3D(0.5 * head_radius), static=True)
+        # Axes poke out of the head so its orientation (nod, shake) reads at a glance.
+        self._rec.log('world/head', self._rr.TransformAxes3D(1.3 * head_radius), static=True)
         atexit.register(self.close)
 
     # --- sinks --------------------------------------------------------------------------------
@@ -227,7 +233,8 @@ class RerunLogger:
         elif self.mode == 'serve':
             if not _port_free(bind, port):
                 return f'cannot listen on {bind}:{port} (address in use or not available)'
-            rec.set_sinks(self._rr.GrpcServerSink(bind_ip=bind, port=port),
+            rec.set_sinks(self._rr.GrpcServerSink(bind_ip=bind, port=port,
+                                                  server_memory_limit=SERVER_MEMORY_LIMIT),
                           default_blueprint=blueprint)
             rec.flush(timeout_sec=2.0)   # raises if the server thread could not start
             host = '127.0.0.1' if bind in ('0.0.0.0', '') else bind
@@ -296,6 +303,8 @@ class RerunLogger:
         rec.set_time('sim_time', duration=float(sim_time))
         if ros_time_ns is not None:
             rec.set_time('ros_time', timestamp=np.datetime64(int(ros_time_ns), 'ns'))
+        else:   # time is per thread and sticky: do not stamp this frame with an old ROS time
+            rec.disable_timeline('ros_time')
         rec.log('world/head', rr.Transform3D(
             translation=np.asarray(head_position, dtype=np.float64).reshape(3),
             quaternion=rr.Quaternion(xyzw=np.asarray(head_quaternion, dtype=np.float64))))
@@ -326,11 +335,12 @@ class RerunLogger:
             is_picked[picked] = True
             drawn = is_picked[output.strand]
         refined = output.refined.astype(bool)
-        radius = POINT_RADIUS_SCALE * self.hair_radius
         rec.log('world/hair/guides', rr.Points3D(
-            positions[drawn & ~refined], radii=radius, colors=GUIDE_COLOUR))
+            positions[drawn & ~refined], radii=GUIDE_RADIUS_SCALE * self.hair_radius,
+            colors=GUIDE_COLOUR))
         rec.log('world/hair/refined', rr.Points3D(
-            positions[drawn & refined], radii=radius, colors=REFINED_COLOUR))
+            positions[drawn & refined], radii=REFINED_RADIUS_SCALE * self.hair_radius,
+            colors=REFINED_COLOUR))
 
     def _log_stats(self, output, stats):
         guides = output.refined == 0
@@ -354,8 +364,9 @@ class RerunLogger:
 
     def _scalar(self, entity, value, name):
         rr, rec = self._rr, self._rec
-        if entity not in self._series:   # legend name once, static
-            rec.log(entity, rr.SeriesLines(names=name, widths=1.5), static=True)
+        if entity not in self._series:   # legend name and colour once, static
+            colour = SERIES_COLOURS[len(self._series) % len(SERIES_COLOURS)]
+            rec.log(entity, rr.SeriesLines(names=name, colors=colour, widths=1.5), static=True)
             self._series.add(entity)
         value = float(value)
         if math.isfinite(value):

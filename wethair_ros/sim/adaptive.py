@@ -344,11 +344,10 @@ def reference_want(x, saturation, density_other, strand_offset, strand_count, wa
 
 def _midpoints(k, strand_offset, strand_count):
     """Per guide: 1 when the midpoint of segment (i, i+1) exists."""
-    n = k.shape[0]
     nxt = np.append(k[1:], 0)
     mid = (k > 0) | (nxt > 0)
     mid[strand_offset + strand_count - 1] = False
-    return mid.astype(np.int64) if n else np.zeros(0, np.int64)
+    return mid.astype(np.int64)
 
 
 def reference_select(angle, want_k, strand_offset, strand_count, budget):
@@ -418,8 +417,7 @@ def reference_fill(x, v, sat, rho, strand_offset, strand_count, accept_k):
     keep = np.ones(total, dtype=np.bool_)
     keep[guide_at[k > 0]] = False
     curve_index = np.flatnonzero(keep).astype(np.int32)
-    curve_count = np.add.reduceat(keep.astype(np.int64), start[strand_offset]) \
-        if n else np.zeros(0, np.int64)
+    curve_count = np.add.reduceat(keep.astype(np.int64), start[strand_offset])
     curve_offset = np.concatenate(([0], np.cumsum(curve_count)[:-1]))
     return dict(positions=out[0], velocity=out[1], saturation=out[2], density=out[3],
                 strand=strand, refined=refined, curve_index=curve_index,

@@ -217,6 +217,7 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         for i in range(first, tip):
             slope[i] = _downward_slope(x, i) if gravity_flow > 0.0 else 0.0
         dripped, absorbed = _clamp_strand(sat, water_capacity, first, end)
+        clamped = dripped + absorbed
         for _ in range(n_sub):
             gained, lost = _absorb_and_dry_strand(sat, water_capacity, target, first, end,
                                                   absorb, dry, 0.5 * h)
@@ -233,6 +234,7 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
             spilled, filled = _clamp_strand(sat, water_capacity, first, end)
             dripped += spilled
             absorbed += filled
+            clamped += spilled + filled
             gained, lost = _absorb_and_dry_strand(sat, water_capacity, target, first, end,
                                                   absorb, dry, 0.5 * h)
             absorbed += gained
@@ -248,6 +250,7 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         strand_water[s, 0] = absorbed
         strand_water[s, 1] = dripped
         strand_water[s, 2] = evaporated
+        strand_water[s, 3] = clamped
         for i in range(first, end):
             mass[i] = mass_dry[i] * (1.0 + mass_gain * sat[i])
             stiffness_scale[i] = 1.0 + stiffness_gain * sat[i]
@@ -259,7 +262,8 @@ class SaturationPass:
 
     ``absorbed``, ``dripped``, ``evaporated`` (kg) and ``drips`` (whole drops of
     ``drop_mass`` kg) are running totals since construction, so that ``absorbed - dripped -
-    evaporated == stored_water(state) - initial stored water`` at any time.
+    evaporated == stored_water(state) - initial stored water`` at any time. ``clamped`` (kg,
+    included in those) is what the round-off guard moved; it stays at round-off level.
     """
 
     def __init__(self, state, water_per_metre=None, drop_mass=DROP_MASS):
@@ -280,7 +284,6 @@ class SaturationPass:
         self.cond_diff = np.where(has_next, self.water_per_metre * d0 * d0
                                   / np.maximum(segment, MIN_SEGMENT * d0), 0.0)
         self.cond_grav = np.where(has_next, self.water_per_metre * d0, 0.0)
-        self._has_next = has_next
         self._edges = np.flatnonzero(has_next)
         self._tips = state.strand_offset + state.strand_count - 1
         self.max_ratio_diff = self._max_ratio(self.cond_diff)
@@ -292,6 +295,7 @@ class SaturationPass:
         self.dripped = 0.0
         self.evaporated = 0.0
         self.drips = 0
+        self.clamped = 0.0      # kg moved by the round-off guard (part of absorbed/dripped)
         self.substeps = 1                           # transport substeps of the last run
         s = state.n_strands
         self._flux = np.zeros(n)
@@ -299,8 +303,8 @@ class SaturationPass:
         self._slope = np.zeros(n)
         self._sat_start = np.zeros(n)
         self._drip_pending = np.zeros(s)            # kg dripped per tip, not yet a whole drop
-        self._strand_water = np.zeros((s, 3))       # kg absorbed, dripped, evaporated
-        self._step_water = np.zeros(3)
+        self._strand_water = np.zeros((s, 4))       # kg absorbed, dripped, evaporated, clamped
+        self._step_water = np.zeros(4)
         self._strand_drops = np.zeros(s, dtype=np.int64)
 
     def _max_ratio(self, conductance):
@@ -336,7 +340,9 @@ class SaturationPass:
             float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent, rates.absorption_rate,
             rates.drying_rate, rates.diffusion_along, rates.gravity_flow, rates.capacity,
             rates.mass_gain, rates.stiffness_gain, rates.damping_gain, self.drop_mass)
-        absorbed, dripped, evaporated = np.sum(self._strand_water, axis=0, out=self._step_water)
+        absorbed, dripped, evaporated, clamped = np.sum(self._strand_water, axis=0,
+                                                        out=self._step_water)
+        self.clamped += float(clamped)
         self.absorbed += float(absorbed)
         self.dripped += float(dripped)
         self.evaporated += float(evaporated)
@@ -394,6 +400,9 @@ class SaturationPass:
 
     def _clamp_reference(self, sat):
         cap = self.water_capacity
-        self.dripped += float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
-        self.absorbed += float(np.dot(np.maximum(-sat, 0.0), cap))
+        spilled = float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
+        filled = float(np.dot(np.maximum(-sat, 0.0), cap))
+        self.dripped += spilled
+        self.absorbed += filled
+        self.clamped += spilled + filled
         np.clip(sat, 0.0, 1.0, out=sat)

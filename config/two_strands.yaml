@@ -1,0 +1,14 @@
+# The paper's two-strand scene (figs. 3 and 4): two strands of 9 particles hanging from a bar,
+# wet toward the tips, so that cohesion pulls the tips together first.
+# Start: ros2 run wethair_ros wethair_node --ros-args --params-file config/two_strands.yaml
+/**:
+  ros__parameters:
+    groom.kind: "two_strands"
+    groom.particles_per_strand: 9
+    groom.length: 0.25
+    wetness.initial: 1.0
+    wetness.tip_exponent: 1.0
+    adaptive.angle_deg: 10.0
+    markers.decimation: 1
+    rerun.path: "two_strands.rrd"
+    rerun.decimation: 1

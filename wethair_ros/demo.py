@@ -1,0 +1,94 @@
+"""``make demo``: the node and the pose player as two processes, for a fixed time.
+
+Runs ``wethair_node`` (default parameters, 1,000 strands x 32 particles) and
+``wethair_pose_player`` (a head shake, and a wetness cycle dry -> wet -> drying) for
+``--seconds`` (20 by default), writes the Rerun recording ``wethair.rrd``, stops both with
+SIGINT, prints a summary and how to open the recording. Exits 0 when both processes did.
+"""
+
+import argparse
+import os
+import pathlib
+import re
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+
+def _ros_env():
+    env = dict(os.environ)
+    env.setdefault('ROS_DOMAIN_ID', '42')
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_demo_log_'))
+    env['PYTHONUNBUFFERED'] = '1'
+    return env
+
+
+def _stop(proc, timeout=20.0):
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
+def main(argv=None):
+    """Run the demo; returns the exit status."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--seconds', type=float, default=20.0, help='how long to simulate')
+    ap.add_argument('--recording', default='wethair.rrd', help='Rerun file to write')
+    ap.add_argument('--params-file', default=str(pathlib.Path(__file__).resolve().parent.parent
+                                                 / 'config' / 'wethair.yaml'))
+    ap.add_argument('--motion', default='shake', help='pose player motion')
+    args = ap.parse_args(argv)
+
+    env = _ros_env()
+    recording = pathlib.Path(args.recording).resolve()
+    if recording.exists():
+        recording.unlink()
+    node_cmd = [sys.executable, '-m', 'wethair_ros.node', '--ros-args',
+                '--params-file', args.params_file, '-p', f'rerun.path:={recording}']
+    player_cmd = [sys.executable, '-m', 'wethair_ros.pose_player', '--ros-args',
+                  '-p', f'motion:={args.motion}', '-p', 'amplitude_deg:=30.0',
+                  '-p', 'frequency_hz:=0.7', '-p', 'wetness_schedule:=cycle',
+                  '-p', f'wetness_period:={max(args.seconds, 1.0) * 1.25}']
+    print(f'demo: node + pose player for {args.seconds:g} s '
+          f"(ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']}), recording {recording}", flush=True)
+    log = tempfile.NamedTemporaryFile('w+', prefix='wethair_node_', suffix='.log',
+                                      delete=False)
+    node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
+    # The node announces itself once its kernels are compiled; start the motion then.
+    deadline = time.monotonic() + 180.0
+    while time.monotonic() < deadline and node.poll() is None:
+        if 'simulating' in pathlib.Path(log.name).read_text():
+            break
+        time.sleep(0.2)
+    player = subprocess.Popen(player_cmd, env=env, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.STDOUT)
+    try:
+        end = time.monotonic() + args.seconds
+        while time.monotonic() < end and node.poll() is None:
+            time.sleep(0.2)
+    finally:
+        player_status = _stop(player)
+        node_status = _stop(node)
+    text = pathlib.Path(log.name).read_text()
+    summary = re.search(r'\] \[wethair\]: (\d+ steps, .*)', text)
+    print('demo: ' + (summary.group(1) if summary else 'the node printed no summary'))
+    if node_status != 0 or player_status != 0 or not recording.exists():
+        print(f'demo: FAILED (node exit {node_status}, player exit {player_status}); node log:')
+        print(text[-4000:])
+        return 1
+    size_mb = recording.stat().st_size / 1e6
+    print(f'demo: wrote {recording} ({size_mb:.1f} MB)')
+    print(f'demo: open it with:  {pathlib.Path(sys.executable).parent / "rerun"} {recording}')
+    os.unlink(log.name)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
