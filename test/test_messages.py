@@ -110,7 +110,7 @@ def test_point_cloud_layout():
 def test_decode_round_trip_equals_input():
     out = make_output()
     cloud = M.decode_point_cloud(M.build_point_cloud(out, STAMP, 'world'))
-    assert cloud.shape == (out.count,)
+    assert cloud.shape == (out.count,) and cloud.dtype == M.POINT_DTYPE
     for axis, name in enumerate('xyz'):
         np.testing.assert_array_equal(cloud[name], out.positions[:, axis].astype(np.float32))
     np.testing.assert_array_equal(cloud['saturation'], out.saturation.astype(np.float32))

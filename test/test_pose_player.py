@@ -154,11 +154,12 @@ def test_signal_to_a_running_player_exits_zero(ros, signum):
         np.testing.assert_allclose(np.linalg.norm(positions - [-0.2, 0.0, 0.0], axis=1), 0.2,
                                    atol=1e-12)
         process.send_signal(signum)
-        assert process.wait(timeout=SAFETY_TIMEOUT) == 0
+        process.wait(timeout=SAFETY_TIMEOUT)
     finally:
         _, err = stop(process)
         executor.remove_node(probe)
         probe.destroy_node()
+    assert process.returncode == 0, err
     assert 'Traceback' not in err
 
 
@@ -171,11 +172,12 @@ def test_sigterm_ends_an_idle_player(ros):
     try:
         spin_until(executor, lambda: probe.count_publishers('head_pose') > 0)
         process.send_signal(signal.SIGTERM)
-        assert process.wait(timeout=SAFETY_TIMEOUT) == 0
+        process.wait(timeout=SAFETY_TIMEOUT)
     finally:
         _, err = stop(process)
         executor.remove_node(probe)
         probe.destroy_node()
+    assert process.returncode == 0, err
     assert not probe.poses
     assert 'Traceback' not in err
 

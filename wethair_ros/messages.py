@@ -9,8 +9,9 @@ guides and refined, in the order of the output::
     offset 20 strand uint32, 24 refined uint8 (25..27 zero padding), 28 rgb float32
 
 ``rgb`` is the 0x00RRGGBB integer of the saturation colour reinterpreted as float32, as RViz's
-"RGB8" colour transformer expects. The payload is one ``(K, 8)`` float32 array filled column
-by column, then copied once into the message's ``array('B')``.
+"RGB8" colour transformer expects (the top byte is 0, so it is never NaN). The points are
+written column by column straight into the message's ``array('B')`` through a NumPy view: one
+allocation, no copy.
 
 ``hair/markers`` (``visualization_msgs/MarkerArray``):
 
@@ -33,14 +34,17 @@ position, saturation or density (or beyond float32 range) are dropped from the c
 ``width`` then is below ``output.count``); line segments with a non-finite end are dropped;
 a non-finite saturation colours as dry. The finite case costs one reduction.
 
-Speed. A Python ``Point`` object costs about 1 us to make and as much again to convert when
-the message is published (``rclpy`` converts every Point through Python attribute access:
-about 65 ms for 62k points). So the node publishes ``hair/markers`` as bytes:
-:func:`build_marker_array_serialized` writes the CDR stream (the exact bytes
-``rclpy.serialization.serialize_message`` makes, padding zeroed) with NumPy, and
-``Publisher.publish`` accepts ``bytes``. :func:`build_marker_array` makes the equal message
-object about 4x faster than the obvious :func:`build_marker_array_reference`, for callers that
-need an object (tests, tools); it is still far too slow to publish every frame.
+Speed (1000 strands x 32 guides + 8000 refined, 74k LINE_LIST vertices): a Python ``Point``
+costs about 1 us to make, and rclpy converts every Point again through Python attribute
+access when a message object is published (about 80 ms for this MarkerArray). So the node
+publishes ``hair/markers`` as bytes: :func:`build_marker_array_serialized` writes the CDR
+stream with NumPy (about 1.2 ms; the exact bytes ``rclpy.serialization.serialize_message``
+makes, with the padding zeroed), and ``Publisher.publish`` accepts ``bytes``.
+:func:`build_marker_array` makes the equal message object about 10x faster than the obvious
+:func:`build_marker_array_reference` (30 ms against 340 ms), for callers that need an object
+(tests, tools); it is still far too slow to publish every frame.
+
+Stamps are ``builtin_interfaces/Time`` (e.g. ``node.get_clock().now().to_msg()``).
 """
 
 import array
@@ -92,7 +96,7 @@ def saturation_level(saturation):
 
 POINT_STEP = 32
 _ONE_BYTE = array.array('B', [0])
-POINT_DTYPE = np.dtype({
+POINT_DTYPE = np.dtype({      # what decode_point_cloud returns for hair/points
     'names': ['x', 'y', 'z', 'saturation', 'density', 'strand', 'refined', 'rgb'],
     'formats': ['<f4', '<f4', '<f4', '<f4', '<f4', '<u4', 'u1', '<f4'],
     'offsets': [0, 4, 8, 12, 16, 20, 24, 28],
@@ -170,9 +174,6 @@ def decode_point_cloud(msg):
     return np.ascontiguousarray(rows).view(dtype).reshape(-1).copy()
 
 
-_scratch = threading.local()     # reused gather buffers of _line_vertices
-
-
 # --- hair/markers: layout shared by the fast and the reference builders --------------------
 
 STRANDS_PER_MARKER = 100
@@ -227,11 +228,10 @@ def _line_list(output, max_strands, strands_per_marker):
     # number within the strand.
     start = np.repeat(offset - first, segments)
     start += np.arange(total)
-    if total:
+    ends = np.zeros(0, dtype=np.intp)
+    if total:           # rows (curve_index[i], curve_index[i + 1]) -> a0, b0, a1, b1, ...
         pairs = np.lib.stride_tricks.sliding_window_view(output.curve_index, 2)
         ends = np.take(pairs, start, axis=0).reshape(-1).astype(np.intp, copy=False)
-    else:
-        ends = np.zeros(0, dtype=np.intp)                   # a0, b0, a1, b1, ...
     marker_start = np.arange(0, len(picked), strands_per_marker)
     per_marker = np.add.reduceat(segments, marker_start) if len(picked) else segments
     positions = output.positions
@@ -246,6 +246,9 @@ def _line_list(output, max_strands, strands_per_marker):
     return ends, bounds
 
 
+_scratch = threading.local()     # the reused gather buffers of _line_vertices
+
+
 def _line_vertices(output, ends, reuse=False):
     """Positions (2M, 3) float64, RGBA (2M, 4) float32 and palette levels of the ends.
 
@@ -254,14 +257,15 @@ def _line_vertices(output, ends, reuse=False):
     """
     m = len(ends)
     positions = output.positions.astype('<f8', copy=False)
-    level = np.take(saturation_level(output.saturation), ends)
+    level = np.take(saturation_level(output.saturation), ends)    # raises on a bad index
     if not reuse:
         return np.take(positions, ends, axis=0), np.take(SATURATION_PALETTE, level, axis=0), level
     if getattr(_scratch, 'xyz', np.empty((0, 3))).shape[0] < m:
         capacity = m + m // 4 + 1024
         _scratch.xyz = np.empty((capacity, 3), dtype='<f8')
         _scratch.rgba = np.empty((capacity, 4), dtype='<f4')
-    # mode='clip': with mode='raise' (the default) numpy gathers into a temporary first.
+    # mode='clip' (the indices are checked above): with mode='raise' numpy gathers into a
+    # temporary first.
     xyz = np.take(positions, ends, axis=0, out=_scratch.xyz[:m], mode='clip')
     rgba = np.take(SATURATION_PALETTE, level, axis=0, out=_scratch.rgba[:m], mode='clip')
     return xyz, rgba, level
@@ -445,7 +449,7 @@ def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
                        line_width=LINE_WIDTH):
     """The hair/markers MarkerArray as a message object (arguments as the serialised form).
 
-    Equal to :func:`build_marker_array_reference`, about 4x faster. Vertices of equal colour
+    Equal to :func:`build_marker_array_reference`, about 10x faster. Vertices of equal colour
     share one ``ColorRGBA`` object: treat the colours as read-only.
     """
     ends, bounds = _line_list(output, max_strands, strands_per_marker)

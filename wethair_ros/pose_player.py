@@ -20,7 +20,7 @@ from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -229,18 +229,28 @@ def main(args=None):
     # with use_sim_time and no /clock); spin then raises ExternalShutdownException or
     # KeyboardInterrupt, both a clean exit.
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
+    # The executor exists before the node can be seen, so no signal interrupts its set-up.
+    executor = SingleThreadedExecutor()
     node = None
     status = 0
     try:
         node = PosePlayer()
-        rclpy.spin_until_future_complete(node, node.finished)
+        executor.add_node(node)
+        executor.spin_until_future_complete(node.finished)
     except (KeyboardInterrupt, ExternalShutdownException):
         # Not the node's logger: its /rosout publisher died with the context.
         rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
     except (ValueError, ParameterException) as e:
         rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameter: {e}')
         status = 2
+    except RuntimeError:
+        # A signal that lands while the executor builds its wait set makes rclpy raise
+        # RCLError "context is not valid" (ros2/rclpy#398): still a clean, requested stop.
+        if rclpy.ok():
+            raise
+        rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
     finally:
+        executor.shutdown()
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

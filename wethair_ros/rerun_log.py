@@ -55,21 +55,22 @@ APPLICATION_ID = 'wethair_ros'
 
 GUIDE_COLOUR = (255, 220, 0)      # yellow, as the paper's figures draw guide particles
 REFINED_COLOUR = (230, 30, 30)    # red, as the paper's figures draw refined particles
-HEAD_COLOUR = (105, 105, 112)     # mannequin grey: dry sand, wet blue and yellow all stand out
-GUIDE_RADIUS_SCALE = 1.15         # guide beads just thicker than the strand line ...
-REFINED_RADIUS_SCALE = 1.7        # ... refined ones clearly thicker, so the few red ones show
+HEAD_COLOUR = (105, 105, 112)     # mannequin grey: pale, blue, yellow and red all stand out
+GUIDE_RADIUS_SCALE = 1.4          # guide beads a little thicker than the strand line ...
+REFINED_RADIUS_SCALE = 1.9        # ... refined ones more, so the few red ones show
 COLOUR_LEVELS = 16                # saturation bands along a strand
 SERVER_MEMORY_LIMIT = '512MiB'    # serve mode: oldest data dropped beyond this
 # Distinct, colour-blind friendly series colours (Okabe-Ito), assigned in order of appearance.
 SERIES_COLOURS = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167),
                   (86, 180, 233), (213, 94, 0), (240, 228, 66), (200, 200, 200))
 
-# Dry -> wet colour map: dry hair light sand, damp teal, soaked deep blue (wet hair darkens).
+# Dry -> wet colour map: dry hair pale (not yellow, which marks guides), damp sky blue, soaked
+# deep blue; darker as it gets wetter, as wet hair does.
 WETNESS_STOPS = np.array([0.0, 0.35, 0.7, 1.0])
-WETNESS_RGB = np.array([[225, 200, 150],
-                        [110, 185, 190],
-                        [40, 120, 215],
-                        [30, 50, 190]], dtype=np.float64)
+WETNESS_RGB = np.array([[232, 230, 222],
+                        [140, 195, 235],
+                        [50, 130, 235],
+                        [35, 70, 225]], dtype=np.float64)
 
 
 def wetness_colours(saturation):
@@ -180,7 +181,9 @@ class RerunLogger:
         self.decimation = int(decimation)
         self.max_strands = int(max_strands)
         self.hair_radius = float(hair_radius)
-        self._log_error = log_error or logging.getLogger('wethair_ros.rerun').error
+        if log_error is None:
+            log_error = logging.getLogger('wethair_ros.rerun').error
+        self._log_error = log_error
         self._rec = None
         self._calls = 0
         self._series = set()
@@ -209,6 +212,10 @@ class RerunLogger:
         """Attach the sink of ``self.mode``; return None, or why it could not be opened."""
         rec = self._rec
         if self.mode == 'file':
+            try:   # fail here, in plain words, rather than half-way inside Rerun
+                open(path, 'wb').close()
+            except OSError as exc:
+                return f'cannot write {path!r}: {exc.strerror or exc}'
             rec.save(path, default_blueprint=blueprint)
             self.target = os.path.abspath(path)
         elif self.mode == 'connect':
@@ -409,10 +416,11 @@ def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
     center = np.asarray(head_center, dtype=np.float64).reshape(3)
     # Hair hangs ~2.5 head radii below the crown: aim a little below the head centre and
     # stand off far enough (front-left, slightly above) to see crown and tips.
-    target = center + head_radius * np.array([0.0, 0.0, -0.8])
-    eye = center + head_radius * np.array([4.0, -5.0, 1.5])
+    target = center + head_radius * np.array([0.0, 0.0, -1.0])
+    eye = center + head_radius * np.array([3.0, -3.8, 0.9])
     view3d = rrb.Spatial3DView(
-        origin='/world', name='hair (strands: dry sand -> wet blue; guides yellow, refined red)',
+        origin='/world', name='hair: strands pale (dry) to blue (wet), guides yellow, refined red',
+        background=rrb.Background(kind=rrb.BackgroundKind.SolidColor, color=[38, 40, 46]),
         eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=eye,
                                        look_target=target, eye_up=[0.0, 0.0, 1.0]),
         line_grid=rrb.LineGrid3D(visible=True, spacing=0.1))
@@ -426,5 +434,6 @@ def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
         rrb.Horizontal(view3d, plots, column_shares=[3, 2]),
         rrb.BlueprintPanel(state='collapsed'),
         rrb.SelectionPanel(state='collapsed'),
-        rrb.TimePanel(state='collapsed', timeline='sim_time'),
+        # Follow the newest frame: live viewers show "now", a file opens on its last frame.
+        rrb.TimePanel(state='collapsed', timeline='sim_time', play_state='following'),
     )

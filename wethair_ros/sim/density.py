@@ -22,16 +22,23 @@ by side give about twice that, a clump proportionally more.
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import SpatialHash, cell_coord, chunk_range, gather_buckets
+from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_buckets, sorted_cell
 
 
 @njit(cache=True, parallel=True)
-def density_kernel(n, cell_start, entries, sorted_x, inv_cell, mask, h, mass, strand,
-                   scratch, density, density_other):
-    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``). Each
-    particle writes only its own entries of ``density`` and ``density_other``."""
-    h2 = h * h
-    inv_h2 = 1.0 / h2
+def gather_sorted(entries, n, values, out):
+    """``out[k] = values[entries[k]]``: a per-particle field in the grid's sorted order."""
+    for k in prange(n):
+        out[k] = values[entries[k]]
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, mask, h, sorted_mass,
+                   sorted_strand, scratch, density, density_other):
+    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``); mass and
+    strand are given in the grid's sorted order. Each particle writes only its own entries of
+    ``density`` and ``density_other``."""
+    inv_h2 = 1.0 / (h * h)
     chunks = scratch.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
@@ -39,30 +46,26 @@ def density_kernel(n, cell_start, entries, sorted_x, inv_cell, mask, h, mass, st
         count = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            xi = sorted_x[k, 0]
-            yi = sorted_x[k, 1]
-            zi = sorted_x[k, 2]
-            cell = (cell_coord(xi, inv_cell), cell_coord(yi, inv_cell),
-                    cell_coord(zi, inv_cell))
+            cell = sorted_cell(sx, sy, sz, k, inv_cell)
             if k == k0 or cell != last:   # sorted order: runs of particles share a cell
                 count = gather_buckets(cell[0], cell[1], cell[2], cell_start, mask, buckets)
                 last = cell
-            si = strand[entries[k]]
+            xi = sx[k]
+            yi = sy[k]
+            zi = sz[k]
+            si = sorted_strand[k]
             rho = 0.0
             rho_other = 0.0
             for t in range(count):
                 b = buckets[t]
-                for kk in range(cell_start[b], cell_start[b + 1]):
-                    dx = sorted_x[kk, 0] - xi
-                    dy = sorted_x[kk, 1] - yi
-                    dz = sorted_x[kk, 2] - zi
-                    r2 = dx * dx + dy * dy + dz * dz
-                    if r2 <= h2:
-                        j = entries[kk]
-                        w = mass[j] * (1.0 - r2 * inv_h2)
-                        rho += w
-                        if strand[j] != si:
-                            rho_other += w
+                for kk in range(np.uint64(cell_start[b]), np.uint64(cell_start[b + 1])):
+                    dx = sx[kk] - xi
+                    dy = sy[kk] - yi
+                    dz = sz[kk] - zi
+                    f = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_h2
+                    w = sorted_mass[kk] * f if f > 0.0 else 0.0   # NaN distance: 0
+                    rho += w
+                    rho_other += w if sorted_strand[kk] != si else 0.0
             i = entries[k]
             density[i] = rho
             density_other[i] = rho_other
@@ -100,6 +103,8 @@ class DensityPass:
     def __init__(self, state, h):
         self.grid = SpatialHash(state.n, h)
         self.rho_cohesion = np.zeros(state.n)
+        self.sorted_mass = np.zeros(state.n)
+        self.sorted_strand = np.zeros(state.n, dtype=np.int32)
         self.set_support(state, h)
 
     def set_support(self, state, h):
@@ -118,7 +123,9 @@ class DensityPass:
             grid.build(state.x, state.n)
         elif grid.cell_size < self.h:
             raise ValueError('grid cells must be at least the density support')
-        density_kernel(state.n, grid.cell_start, grid.entries, grid.sorted_x, grid.inv_cell,
-                       grid.mask, self.h, state.mass, state.strand, grid.scratch,
-                       state.density, state.density_other)
+        gather_sorted(grid.entries, state.n, state.mass, self.sorted_mass)
+        gather_sorted(grid.entries, state.n, state.strand, self.sorted_strand)
+        density_kernel(state.n, grid.cell_start, grid.entries, grid.sx, grid.sy, grid.sz,
+                       grid.inv_cell, grid.mask, self.h, self.sorted_mass, self.sorted_strand,
+                       grid.scratch, state.density, state.density_other)
         np.divide(state.density, self.isolated, out=self.rho_cohesion)

@@ -5,7 +5,9 @@ with three large primes into a table of fixed size ``T`` (the next power of two 
 capacity), so memory stays bounded however far particles spread (a stray particle 1e6 m away
 is one more occupied bucket). ``build`` is a counting sort of the particles by bucket:
 ``entries[cell_start[b]:cell_start[b + 1]]`` are the particles of bucket ``b``, contiguous,
-and ``sorted_x`` holds their positions in that order, so a neighbour loop reads memory in runs.
+and ``sx, sy, sz`` hold their coordinates in that order, so a neighbour loop reads memory in
+runs and vectorises (loop over ``np.uint64`` indices: with signed ones numba's negative-index
+wrap-around keeps LLVM from vectorising, 4x slower).
 
 Two cells can share a bucket (a hash collision). A query visits the buckets of the 27 cells
 around a particle, each bucket once even when two of those cells land in the same bucket, and
@@ -18,8 +20,8 @@ consecutive particles usually share a cell and reuse the bucket list)::
     count = gather_buckets(cx, cy, cz, cell_start, mask, buckets)
     for t in range(count):
         b = buckets[t]
-        for kk in range(cell_start[b], cell_start[b + 1]):
-            j = entries[kk]   # candidate; position sorted_x[kk]; test the distance
+        for kk in range(np.uint64(cell_start[b]), np.uint64(cell_start[b + 1])):
+            j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
 """
 
 import numpy as np
@@ -36,6 +38,9 @@ CELL_LIMIT = 1e15
 # Parallel kernels split the sorted particles into this many contiguous chunks; each chunk
 # owns one row of bucket scratch and caches the bucket list of its current cell.
 CHUNKS = 64
+# Fast-math without 'nnan'/'ninf': sums may be reassociated (vectorised), but a NaN distance
+# still compares false, so a NaN particle cannot poison its neighbours.
+FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}
 
 
 def next_power_of_two(n):
@@ -88,7 +93,7 @@ def chunk_range(c, n, chunks):
 
 
 @njit(cache=True)
-def _build(x, n, inv_cell, mask, cell_start, entries, bucket, sorted_x):
+def _build(x, n, inv_cell, mask, cell_start, entries, bucket, sx, sy, sz):
     cell_start[:] = 0
     for i in range(n):
         b = hash_cell(cell_coord(x[i, 0], inv_cell), cell_coord(x[i, 1], inv_cell),
@@ -106,13 +111,20 @@ def _build(x, n, inv_cell, mask, cell_start, entries, bucket, sorted_x):
         entries[cell_start[b]] = i
     for k in range(n):
         i = entries[k]
-        sorted_x[k, 0] = x[i, 0]
-        sorted_x[k, 1] = x[i, 1]
-        sorted_x[k, 2] = x[i, 2]
+        sx[k] = x[i, 0]
+        sy[k] = x[i, 1]
+        sz[k] = x[i, 2]
+
+
+@njit(cache=True)
+def sorted_cell(sx, sy, sz, k, inv_cell):
+    """Cell coordinates of sorted particle ``k``."""
+    return (cell_coord(sx[k], inv_cell), cell_coord(sy[k], inv_cell),
+            cell_coord(sz[k], inv_cell))
 
 
 @njit(cache=True, parallel=True)
-def _count_pairs(n, cell_start, entries, sorted_x, inv_cell, mask, radius, scratch, counts):
+def _count_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, mask, radius, scratch, counts):
     """Per particle, the number of others within ``radius`` (<= cell size)."""
     r2max = radius * radius
     chunks = scratch.shape[0]
@@ -122,8 +134,7 @@ def _count_pairs(n, cell_start, entries, sorted_x, inv_cell, mask, radius, scrat
         count = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            cell = (cell_coord(sorted_x[k, 0], inv_cell), cell_coord(sorted_x[k, 1], inv_cell),
-                    cell_coord(sorted_x[k, 2], inv_cell))
+            cell = sorted_cell(sx, sy, sz, k, inv_cell)
             if k == k0 or cell != last:
                 count = gather_buckets(cell[0], cell[1], cell[2], cell_start, mask, buckets)
                 last = cell
@@ -131,16 +142,16 @@ def _count_pairs(n, cell_start, entries, sorted_x, inv_cell, mask, radius, scrat
             for t in range(count):
                 b = buckets[t]
                 for kk in range(cell_start[b], cell_start[b + 1]):
-                    dx = sorted_x[kk, 0] - sorted_x[k, 0]
-                    dy = sorted_x[kk, 1] - sorted_x[k, 1]
-                    dz = sorted_x[kk, 2] - sorted_x[k, 2]
+                    dx = sx[kk] - sx[k]
+                    dy = sy[kk] - sy[k]
+                    dz = sz[kk] - sz[k]
                     if kk != k and dx * dx + dy * dy + dz * dz <= r2max:
                         found += 1
             counts[entries[k]] = found
 
 
 @njit(cache=True, parallel=True)
-def _list_pairs(n, cell_start, entries, sorted_x, inv_cell, mask, radius, scratch, start,
+def _list_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, mask, radius, scratch, start,
                 others):
     """Fill ``others[start[i]:start[i + 1]]`` with the neighbours of ``i``."""
     r2max = radius * radius
@@ -149,18 +160,16 @@ def _list_pairs(n, cell_start, entries, sorted_x, inv_cell, mask, radius, scratc
         k0, k1 = chunk_range(c, n, chunks)
         buckets = scratch[c]
         for k in range(k0, k1):
-            count = gather_buckets(cell_coord(sorted_x[k, 0], inv_cell),
-                                   cell_coord(sorted_x[k, 1], inv_cell),
-                                   cell_coord(sorted_x[k, 2], inv_cell), cell_start, mask,
-                                   buckets)
+            cx, cy, cz = sorted_cell(sx, sy, sz, k, inv_cell)
+            count = gather_buckets(cx, cy, cz, cell_start, mask, buckets)
             i = entries[k]
             w = start[i]
             for t in range(count):
                 b = buckets[t]
                 for kk in range(cell_start[b], cell_start[b + 1]):
-                    dx = sorted_x[kk, 0] - sorted_x[k, 0]
-                    dy = sorted_x[kk, 1] - sorted_x[k, 1]
-                    dz = sorted_x[kk, 2] - sorted_x[k, 2]
+                    dx = sx[kk] - sx[k]
+                    dy = sy[kk] - sy[k]
+                    dz = sz[kk] - sz[k]
                     if kk != k and dx * dx + dy * dy + dz * dz <= r2max:
                         others[w] = entries[kk]
                         w += 1
@@ -180,7 +189,9 @@ class SpatialHash:
         self.cell_start = np.zeros(self.table_size + 1, dtype=np.int32)
         self.entries = np.zeros(self.capacity, dtype=np.int32)    # particle ids by bucket
         self.bucket = np.zeros(self.capacity, dtype=np.int32)     # bucket of each particle
-        self.sorted_x = np.zeros((self.capacity, 3))              # x[entries]
+        self.sx = np.zeros(self.capacity)                         # x[entries, 0]
+        self.sy = np.zeros(self.capacity)                         # x[entries, 1]
+        self.sz = np.zeros(self.capacity)                         # x[entries, 2]
         self.scratch = np.zeros((CHUNKS, 27), dtype=np.int64)     # bucket lists per chunk
         self.n = 0
 
@@ -190,7 +201,7 @@ class SpatialHash:
         if n > self.capacity:
             raise ValueError(f'{n} particles exceed the capacity {self.capacity}')
         _build(x, n, self.inv_cell, self.mask, self.cell_start, self.entries, self.bucket,
-               self.sorted_x)
+               self.sx, self.sy, self.sz)
         self.n = n
 
     def query_pairs(self, radius):
@@ -200,12 +211,12 @@ class SpatialHash:
             raise ValueError('radius must not exceed the cell size')
         n = self.n
         counts = np.zeros(n, dtype=np.int64)
-        _count_pairs(n, self.cell_start, self.entries, self.sorted_x, self.inv_cell, self.mask,
-                     float(radius), self.scratch, counts)
+        _count_pairs(n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
+                     self.mask, float(radius), self.scratch, counts)
         start = np.concatenate(([0], np.cumsum(counts)))
         others = np.empty(start[-1], dtype=np.int64)
-        _list_pairs(n, self.cell_start, self.entries, self.sorted_x, self.inv_cell, self.mask,
-                    float(radius), self.scratch, start, others)
+        _list_pairs(n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
+                    self.mask, float(radius), self.scratch, start, others)
         first = np.repeat(np.arange(n), counts)
         pairs = np.column_stack([first, others])
         pairs = pairs[pairs[:, 0] < pairs[:, 1]]
