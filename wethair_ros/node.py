@@ -30,7 +30,8 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from wethair_ros import parameters
-from wethair_ros.messages import build_marker_array, build_point_cloud, HeadShape, marker_count
+from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
+                                  marker_count)
 from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim.head import checked_pose, PoseError
@@ -268,7 +269,9 @@ class WetHairNode(Node):
         if c['markers.decimation'] and step % c['markers.decimation'] == 0:
             head = HeadShape(self.sim.head.position, self.sim.head.quaternion,
                              self.sim.head.semi_axes)
-            self.markers_pub.publish(build_marker_array(
+            # Serialised with numpy: a MarkerArray object of 30k+ Points costs ~100 ms to
+            # publish, its CDR bytes ~1 ms (messages.py; a test proves them identical).
+            self.markers_pub.publish(build_marker_array_serialized(
                 out, stamp, frame, head=head, max_strands=c['markers.max_strands'],
                 previous_count=self._previous_markers))
             self._previous_markers = marker_count(self.sim.state.n_strands,

@@ -431,7 +431,7 @@ def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
         rrb.TimeSeriesView(origin='/stats/drips', name='drips'),
     )
     return rrb.Blueprint(
-        rrb.Horizontal(view3d, plots, column_shares=[3, 2]),
+        rrb.Horizontal(plots, view3d, column_shares=[2, 3]),
         rrb.BlueprintPanel(state='collapsed'),
         rrb.SelectionPanel(state='collapsed'),
         # Follow the newest frame: live viewers show "now", a file opens on its last frame.

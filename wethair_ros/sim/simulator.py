@@ -17,6 +17,7 @@ from . import dftl
 from .adaptive import AdaptiveSampler
 from .groom import from_params as groom_from_params
 from .head import Head
+from .saturation import SaturationPass, WetnessRates
 from .state import HairState
 from .. import parameters
 
@@ -45,6 +46,9 @@ class HairSimulator:
         self.sim_time = 0.0
         self.strand_resets = 0
         self.wetness_target = p['wetness.initial']
+        self.water = SaturationPass(self.state)
+        st = self.state
+        st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
         self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'])
         self.output = None
         self._apply_params()
@@ -77,6 +81,10 @@ class HairSimulator:
                                       + (p['dynamics.stiffness_root']
                                          - p['dynamics.stiffness_tip'])
                                       * (1.0 - st.arc) ** p['dynamics.stiffness_exponent'])
+        # Gravity drives the flow of water toward the tips; no gravity, no flow.
+        rates = WetnessRates.from_params(p)
+        self._rates = rates._replace(
+            gravity_flow=rates.gravity_flow * p['dynamics.gravity'] / 9.81)
         self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
         self._collide = bool(self.groom.collide_with_head)
 
@@ -101,6 +109,7 @@ class HairSimulator:
         t_start = time.perf_counter()
         st = self.state
         st.x_prev[:] = st.x
+        self._timed('saturation', self.water.run, st, self.wetness_target, dt, self._rates)
         self._timed('dftl', self._dynamics, dt)
         self._guard()
         self._timed('adaptive', self._refine)
@@ -118,8 +127,10 @@ class HairSimulator:
         p, st = self.params, self.state
         substeps = p['substeps']
         h = dt / substeps
-        np.copyto(self._stiffness, self._stiffness_profile)
-        self._damping.fill(p['dynamics.damping'])
+        # Wet hair is stiffer and more damped (METHOD.md §4), smoothly with saturation.
+        np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
+        np.minimum(self._stiffness, 0.999, out=self._stiffness)
+        np.multiply(self.water.damping_scale, p['dynamics.damping'], out=self._damping)
         for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
             dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._stiffness,
                          self._damping, st.strand_offset, st.strand_count, rot, trans, h,
@@ -169,7 +180,7 @@ class HairSimulator:
     @property
     def drips(self):
         """Drops that fell off the tips so far."""
-        return 0
+        return self.water.drips
 
     def root_anchors(self):
         """World positions of the roots' head-frame anchors under the current pose."""
