@@ -11,6 +11,7 @@ import subprocess
 import sys
 import textwrap
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -512,10 +513,13 @@ def receiver(tmp_path):
 
 
 def received_steps(out, proc):
+    """Steps the receiver got, after interrupting it (so its file has no footer: fine)."""
     time.sleep(0.5)
     proc.send_signal(signal.SIGINT)
     proc.wait(10)
-    batches = read_recording(out)['/world/hair/guides']['temporal']
+    with warnings.catch_warnings():
+        warnings.filterwarnings('ignore', message='RRD file has no footer')
+        batches = read_recording(out)['/world/hair/guides']['temporal']
     return column(batches, 'step').to_numpy().tolist()
 
 
@@ -531,6 +535,18 @@ def test_streams_to_a_listening_viewer(receiver, groom, mode):
     logger.close()
     assert errors == []
     assert received_steps(out, proc) == [0, 2, 4]
+
+
+@pytest.mark.slow
+def test_spawn_without_a_display_reports_once(groom, monkeypatch):
+    # The viewer cannot open a window, so it never listens; Rerun waits ~10 s for it.
+    for name in ('DISPLAY', 'WAYLAND_DISPLAY', 'WAYLAND_SOCKET'):
+        monkeypatch.delenv(name, raising=False)
+    errors = Errors()
+    logger = RerunLogger('spawn', port=free_port(), log_error=errors)
+    assert not logger.active and not logger.log_frame(*frame_args(0, groom))
+    logger.close()
+    assert len(errors) == 1 and 'did not listen' in errors[0]
 
 
 def test_connect_to_nothing_reports_once(groom):

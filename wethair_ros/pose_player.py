@@ -236,7 +236,10 @@ def main(args=None):
     try:
         node = PosePlayer()
         executor.add_node(node)
-        executor.spin_until_future_complete(node.finished)
+        # Wake up now and then: a signal that lands just before the executor waits can be
+        # missed by rclpy, which would leave an idle player (use_sim_time, no /clock) asleep.
+        while rclpy.ok() and not node.finished.done():
+            executor.spin_until_future_complete(node.finished, timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         # Not the node's logger: its /rosout publisher died with the context.
         rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')

@@ -150,6 +150,8 @@ def _port_open(host, port, timeout=1.0):
 
 def _port_free(host, port):
     with socket.socket(socket.AF_INET6 if ':' in host else socket.AF_INET) as s:
+        # As a server binds: a port merely in TIME_WAIT is free, one being listened on is not.
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             s.bind((host, port))
         except OSError:
@@ -244,7 +246,8 @@ class RerunLogger:
                                                   server_memory_limit=SERVER_MEMORY_LIMIT),
                           default_blueprint=blueprint)
             rec.flush(timeout_sec=2.0)   # raises if the server thread could not start
-            host = '127.0.0.1' if bind in ('0.0.0.0', '') else bind
+            host = '127.0.0.1' if bind in ('0.0.0.0', '::', '') else bind
+            host = f'[{host}]' if ':' in host else host
             self.target = f'rerun+http://{host}:{port}/proxy'
         return None
 
@@ -424,11 +427,11 @@ def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
         eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=eye,
                                        look_target=target, eye_up=[0.0, 0.0, 1.0]),
         line_grid=rrb.LineGrid3D(visible=True, spacing=0.1))
-    plots = rrb.Vertical(
-        rrb.TimeSeriesView(origin='/stats/step_ms', name='step time per stage (ms)'),
-        rrb.TimeSeriesView(origin='/stats/particles', name='particles'),
+    plots = rrb.Vertical(   # wetness first: it is what the simulation is about
         rrb.TimeSeriesView(origin='/stats/saturation', name='mean saturation'),
         rrb.TimeSeriesView(origin='/stats/drips', name='drips'),
+        rrb.TimeSeriesView(origin='/stats/particles', name='particles'),
+        rrb.TimeSeriesView(origin='/stats/step_ms', name='step time per stage (ms)'),
     )
     return rrb.Blueprint(
         rrb.Horizontal(plots, view3d, column_shares=[2, 3]),

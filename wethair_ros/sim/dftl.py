@@ -182,8 +182,11 @@ def update_velocities(x, v, p, correction, contact, strand_offset, strand_count,
 @njit(cache=True, parallel=True)
 def reset_bad_strands(x, v, strand_offset, strand_count, rest_local, rot, trans, max_speed,
                       bad):
-    """Fault guard: a strand with a non-finite or absurdly fast particle goes back to its rest
-    pose at the current head pose, at rest. ``bad[s]`` tells which; returns nothing."""
+    """Fault guard: reset strands with a non-finite or absurdly fast particle.
+
+    Such a strand goes back to its rest pose at the current head pose, at rest. ``bad[s]``
+    tells which strands were reset.
+    """
     for s in prange(strand_offset.shape[0]):
         o = strand_offset[s]
         end = o + strand_count[s]
@@ -228,20 +231,20 @@ def predict_reference(x, v, force, mass, rest_local, stiffness, damping, m, rot,
     return p.reshape(-1, 3), v.reshape(-1, 3)
 
 
-def _slide_onto_surface_reference(a, l, r, length):
+def _slide_onto_surface_reference(a, local, r, length):
     """Reference of ``_slide_onto_surface`` for arrays of points (head frame)."""
-    rho = np.linalg.norm(l, axis=1) / r
+    rho = np.linalg.norm(local, axis=1) / r
     dist_a = np.linalg.norm(a, axis=1) + 1e-300
     e = -a / dist_a[:, None]
     along = (dist_a ** 2 + length ** 2 - rho ** 2) / (2.0 * dist_a)
     circle_r2 = length ** 2 - along ** 2
-    out = np.empty_like(l)
+    out = np.empty_like(local)
     none = circle_r2 <= 0.0
-    s = l[none] / r[none, None] - a[none]
+    s = local[none] / r[none, None] - a[none]
     out[none] = a[none] + s * (length[none] / (np.linalg.norm(s, axis=1) + 1e-300))[:, None]
     ok = ~none
     c = a[ok] + along[ok, None] * e[ok]
-    w = l[ok] - c
+    w = local[ok] - c
     w -= np.sum(w * e[ok], axis=1, keepdims=True) * e[ok]
     wn = np.linalg.norm(w, axis=1)
     tiny = wn < 1e-15

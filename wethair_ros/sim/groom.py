@@ -64,9 +64,11 @@ def _perpendicular_frame(d):
 
 
 def _grow_strand(root, normal, semi_axes, length, m, rng, lift=0.35, droop_per_m=12.0):
-    """Grow one strand from ``root``: leaving the scalp at a small angle (``lift``), combed
-    down the head, pulled toward -z, and kept outside the head ellipsoid (the rest shape must
-    not start in collision)."""
+    """Grow one strand from ``root`` along the scalp and down.
+
+    It leaves the scalp at a small angle (``lift``), is combed down the head, pulled toward -z
+    and kept outside the head ellipsoid (the rest shape must not start in collision).
+    """
     seg = length / (m - 1)
     down = np.array([0.0, 0.0, -1.0])
     comb = down - np.dot(down, normal) * normal          # down the head, along the scalp

@@ -50,8 +50,11 @@ class Head:
         self.quaternion = self.target_quaternion.copy()
 
     def substep_poses(self, substeps):
-        """Yield ``(rot_prev, trans_prev, rot, trans)`` for each substep, interpolating from
-        the current pose to the target (lerp + slerp), then advance to the target."""
+        """Yield ``(rot_prev, trans_prev, rot, trans)`` for each substep.
+
+        The poses interpolate from the current pose to the target (lerp + slerp); afterwards
+        the target is the current pose.
+        """
         prev_rot = quat_to_matrix(self.quaternion)
         prev_trans = self.position.copy()
         for k in range(1, substeps + 1):

@@ -1,43 +1,48 @@
 """Spatial hash grid: the paper's "hash table" that gathers only nearby particles (II.1).
 
-Space is cut into cubes of side ``cell_size``; the integer coordinates of a cube are hashed
-with three large primes into a table of fixed size ``T`` (the next power of two >= 2 *
-capacity), so memory stays bounded however far particles spread (a stray particle 1e6 m away
-is one more occupied bucket). ``build`` is a counting sort of the particles by bucket:
-``entries[cell_start[b]:cell_start[b + 1]]`` are the particles of bucket ``b``, contiguous,
-and ``sx, sy, sz`` hold their coordinates in that order, so a neighbour loop reads memory in
-runs and vectorises (loop over ``np.uint64`` indices: with signed ones numba's negative-index
-wrap-around keeps LLVM from vectorising, 4x slower).
+Space is cut into columns of side ``cell_size`` in x and y, and each column into slabs of
+height ``cell_size / slabs`` in z. The integer coordinates ``(cx, cy, cz)`` of a cell are
+hashed into a table of fixed size ``T`` (the next power of two >= 2 * capacity) as
+``(cx * P1 + cy * P2 + cz) & (T - 1)`` with two large primes, so memory stays bounded however
+far particles spread (a stray particle 1e6 m away is one more occupied bucket). The z
+coordinate enters with factor 1, so the slabs of one column fill consecutive buckets.
 
-Two cells can share a bucket (a hash collision). A query visits the buckets of the 27 cells
-around a particle, each bucket once even when two of those cells land in the same bucket, and
-the caller's distance test drops the particles of the foreign cell. So every neighbour within
-``cell_size`` is found exactly once.
+``build`` is a counting sort of the particles by bucket: ``entries[cell_start[b]:cell_start[b
++ 1]]`` are the particles of bucket ``b``, contiguous, and ``sx, sy, sz`` hold their
+coordinates in that order. Because consecutive buckets are consecutive in ``entries``, the
+``2 * slabs + 1`` slabs of a column that a query needs are ONE contiguous run, and a query
+within ``cell_size`` is at most 9 runs (``slabs = 1`` gives the classic 27 cells). Long runs
+over sorted coordinates vectorise; loop over ``np.uint64`` indices, since with signed ones
+numba's negative-index wrap-around keeps LLVM from vectorising (about 4x slower).
 
-Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so
-consecutive particles usually share a cell and reuse the bucket list)::
+Two cells can share a bucket (a hash collision): the distance test of the caller drops the
+foreign cell's particles. Runs of one query that share buckets are merged (sorted, then
+overlaps joined), so no bucket is visited twice and every neighbour is found exactly once.
 
-    count = gather_buckets(cx, cy, cz, cell_start, mask, buckets)
-    for t in range(count):
-        b = buckets[t]
-        for kk in range(np.uint64(cell_start[b]), np.uint64(cell_start[b + 1])):
+Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so runs of
+consecutive particles share a cell and reuse the gathered runs)::
+
+    cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+    m = gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
+    for t in range(m):
+        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
 """
 
 import numpy as np
 from numba import njit, prange
 
-# Hash primes of Teschner et al. 2003 ("Optimized spatial hashing for collision detection"),
-# summed rather than XOR-ed: XOR of small multiples collides often (859 cells of a scalp at
-# 32 mm gave 138 shared buckets in a table of 65536), the sum keeps nearby cells apart.
+# Large primes for x and y (Teschner et al. 2003); summed, not XOR-ed: XOR of small multiples
+# collides often (859 cells of a scalp at 32 mm shared 138 buckets of 65536), the sum keeps
+# nearby columns apart (adjacent columns land thousands of buckets apart).
 PRIME_X = 73856093
 PRIME_Y = 19349663
-PRIME_Z = 83492791
 # Cell coordinates beyond this (and NaN) are clamped: float -> int must stay defined.
 CELL_LIMIT = 1e15
 # Parallel kernels split the sorted particles into this many contiguous chunks; each chunk
-# owns one row of bucket scratch and caches the bucket list of its current cell.
+# owns one row of run scratch and caches the runs of its current cell.
 CHUNKS = 64
+MAX_RUNS = 18          # 9 columns, each split in two where its run wraps around the table
 # Fast-math without 'nnan'/'ninf': sums may be reassociated (vectorised), but a NaN distance
 # still compares false, so a NaN particle cannot poison its neighbours.
 FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}
@@ -49,41 +54,82 @@ def next_power_of_two(n):
 
 
 @njit(cache=True)
-def cell_coord(v, inv_cell):
+def cell_coord(v, inv_size):
     """Integer cell coordinate of the scalar coordinate ``v``; far, infinite or NaN values
     fall into the last cell instead of overflowing."""
-    c = np.floor(v * inv_cell)
+    c = np.floor(v * inv_size)
     if not (c > -CELL_LIMIT and c < CELL_LIMIT):
         c = CELL_LIMIT
     return np.int64(c)
 
 
 @njit(cache=True)
-def hash_cell(cx, cy, cz, mask):
-    """Bucket of cell ``(cx, cy, cz)``; int64 products wrap, the mask keeps the low bits."""
-    return (cx * PRIME_X + cy * PRIME_Y + cz * PRIME_Z) & mask
+def grid_cell(x, y, z, inv_cell, inv_slab):
+    """Cell ``(cx, cy, cz)`` of a point: column in x, y, slab in z."""
+    return cell_coord(x, inv_cell), cell_coord(y, inv_cell), cell_coord(z, inv_slab)
 
 
 @njit(cache=True)
-def gather_buckets(cx, cy, cz, cell_start, mask, out):
-    """Write the distinct non-empty buckets of the 27 cells around ``(cx, cy, cz)`` into
-    ``out`` (length >= 27); return how many."""
-    count = 0
+def hash_cell(cx, cy, cz, mask):
+    """Bucket of cell ``(cx, cy, cz)``; int64 products wrap, the mask keeps the low bits."""
+    return (cx * PRIME_X + cy * PRIME_Y + cz) & mask
+
+
+@njit(cache=True)
+def _add_run(b0, length, cell_start, mask, lo, hi, m):
+    """Append the entries of buckets ``b0 .. b0 + length - 1`` (mod T) as runs."""
+    table = mask + 1
+    if length >= table:                       # the whole table (tiny tables only)
+        lo[m] = 0
+        hi[m] = cell_start[table]
+        return m + 1
+    end = b0 + length
+    if end <= table:
+        if cell_start[end] > cell_start[b0]:
+            lo[m] = cell_start[b0]
+            hi[m] = cell_start[end]
+            m += 1
+        return m
+    if cell_start[table] > cell_start[b0]:    # wraps around the end of the table
+        lo[m] = cell_start[b0]
+        hi[m] = cell_start[table]
+        m += 1
+    if cell_start[end - table] > 0:
+        lo[m] = 0
+        hi[m] = cell_start[end - table]
+        m += 1
+    return m
+
+
+@njit(cache=True)
+def gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
+    """Entry runs ``[lo[t], hi[t])`` holding every particle within ``cell_size`` of any point
+    of cell ``(cx, cy, cz)``: the 3 x 3 columns around it, slabs ``cz - slabs .. cz + slabs``.
+    Runs are sorted and disjoint (shared buckets merged); return how many."""
+    m = 0
     for dx in range(-1, 2):
         for dy in range(-1, 2):
-            for dz in range(-1, 2):
-                b = hash_cell(cx + dx, cy + dy, cz + dz, mask)
-                if cell_start[b] == cell_start[b + 1]:
-                    continue
-                seen = False
-                for t in range(count):   # two of the 27 cells may share a bucket
-                    if out[t] == b:
-                        seen = True
-                        break
-                if not seen:
-                    out[count] = b
-                    count += 1
-    return count
+            m = _add_run(hash_cell(cx + dx, cy + dy, cz - slabs, mask), 2 * slabs + 1,
+                         cell_start, mask, lo, hi, m)
+    for a in range(1, m):                     # insertion sort by start (m <= 18)
+        start, stop = lo[a], hi[a]
+        b = a - 1
+        while b >= 0 and lo[b] > start:
+            lo[b + 1] = lo[b]
+            hi[b + 1] = hi[b]
+            b -= 1
+        lo[b + 1] = start
+        hi[b + 1] = stop
+    out = 0
+    for a in range(m):                        # join overlapping runs: no bucket twice
+        if out > 0 and lo[a] < hi[out - 1]:
+            if hi[a] > hi[out - 1]:
+                hi[out - 1] = hi[a]
+        else:
+            lo[out] = lo[a]
+            hi[out] = hi[a]
+            out += 1
+    return out
 
 
 @njit(cache=True)
@@ -93,11 +139,11 @@ def chunk_range(c, n, chunks):
 
 
 @njit(cache=True)
-def _build(x, n, inv_cell, mask, cell_start, entries, bucket, sx, sy, sz):
+def _build(x, n, inv_cell, inv_slab, mask, cell_start, entries, bucket, sx, sy, sz):
     cell_start[:] = 0
     for i in range(n):
-        b = hash_cell(cell_coord(x[i, 0], inv_cell), cell_coord(x[i, 1], inv_cell),
-                      cell_coord(x[i, 2], inv_cell), mask)
+        cx, cy, cz = grid_cell(x[i, 0], x[i, 1], x[i, 2], inv_cell, inv_slab)
+        b = hash_cell(cx, cy, cz, mask)
         bucket[i] = b
         cell_start[b] += 1
     total = 0
@@ -116,109 +162,101 @@ def _build(x, n, inv_cell, mask, cell_start, entries, bucket, sx, sy, sz):
         sz[k] = x[i, 2]
 
 
-@njit(cache=True)
-def sorted_cell(sx, sy, sz, k, inv_cell):
-    """Cell coordinates of sorted particle ``k``."""
-    return (cell_coord(sx[k], inv_cell), cell_coord(sy[k], inv_cell),
-            cell_coord(sz[k], inv_cell))
+@njit(cache=True, parallel=True)
+def gather_sorted(entries, n, values, out):
+    """``out[k] = values[entries[k]]``: a per-particle field in the grid's sorted order."""
+    for k in prange(n):
+        out[k] = values[entries[k]]
 
 
 @njit(cache=True, parallel=True)
-def _count_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, mask, radius, scratch, counts):
-    """Per particle, the number of others within ``radius`` (<= cell size)."""
+def _neighbour_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                      radius, lo_runs, hi_runs, start, others):
+    """Per particle, the number of others within ``radius`` (<= cell size); when ``others``
+    is not empty, also write their ids to ``others[start[i]:]``."""
     r2max = radius * radius
-    chunks = scratch.shape[0]
+    chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
-        buckets = scratch[c]
-        count = 0
-        last = (np.int64(0), np.int64(0), np.int64(0))
+        lo = lo_runs[c]
+        hi = hi_runs[c]
         for k in range(k0, k1):
-            cell = sorted_cell(sx, sy, sz, k, inv_cell)
-            if k == k0 or cell != last:
-                count = gather_buckets(cell[0], cell[1], cell[2], cell_start, mask, buckets)
-                last = cell
-            found = 0
-            for t in range(count):
-                b = buckets[t]
-                for kk in range(cell_start[b], cell_start[b + 1]):
-                    dx = sx[kk] - sx[k]
-                    dy = sy[kk] - sy[k]
-                    dz = sz[kk] - sz[k]
-                    if kk != k and dx * dx + dy * dy + dz * dz <= r2max:
-                        found += 1
-            counts[entries[k]] = found
-
-
-@njit(cache=True, parallel=True)
-def _list_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, mask, radius, scratch, start,
-                others):
-    """Fill ``others[start[i]:start[i + 1]]`` with the neighbours of ``i``."""
-    r2max = radius * radius
-    chunks = scratch.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        buckets = scratch[c]
-        for k in range(k0, k1):
-            cx, cy, cz = sorted_cell(sx, sy, sz, k, inv_cell)
-            count = gather_buckets(cx, cy, cz, cell_start, mask, buckets)
+            cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+            m = gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
             i = entries[k]
-            w = start[i]
-            for t in range(count):
-                b = buckets[t]
-                for kk in range(cell_start[b], cell_start[b + 1]):
+            found = 0
+            for t in range(m):
+                for kk in range(lo[t], hi[t]):
                     dx = sx[kk] - sx[k]
                     dy = sy[kk] - sy[k]
                     dz = sz[kk] - sz[k]
                     if kk != k and dx * dx + dy * dy + dz * dz <= r2max:
-                        others[w] = entries[kk]
-                        w += 1
+                        if others.size > 0:
+                            others[start[i] + found] = entries[kk]
+                        found += 1
+            if others.size == 0:
+                start[i] = found
 
 
 class SpatialHash:
-    """Fixed-size hash grid over at most ``capacity`` particles; rebuilt every step."""
+    """Fixed-size hash grid over at most ``capacity`` particles; rebuilt every step.
 
-    def __init__(self, capacity, cell_size):
-        if not cell_size > 0.0:
-            raise ValueError(f'cell_size must be positive, got {cell_size}')
+    Finds all neighbours within ``cell_size``. ``slabs`` (>= 1) cuts each column into that
+    many slabs in z so a query scans ``(2 slabs + 1) / slabs`` cells of height instead of 3
+    (4 slabs: 25 % fewer candidates than 27 cubes)."""
+
+    def __init__(self, capacity, cell_size, slabs=1):
         self.capacity = int(capacity)
         self.table_size = next_power_of_two(max(2 * self.capacity, 2))
         self.mask = self.table_size - 1
-        self.cell_size = float(cell_size)
-        self.inv_cell = 1.0 / self.cell_size
+        self.slabs = int(slabs)
+        if self.slabs < 1:
+            raise ValueError('slabs must be >= 1')
+        self.set_cell_size(cell_size)
         self.cell_start = np.zeros(self.table_size + 1, dtype=np.int32)
         self.entries = np.zeros(self.capacity, dtype=np.int32)    # particle ids by bucket
         self.bucket = np.zeros(self.capacity, dtype=np.int32)     # bucket of each particle
         self.sx = np.zeros(self.capacity)                         # x[entries, 0]
         self.sy = np.zeros(self.capacity)                         # x[entries, 1]
         self.sz = np.zeros(self.capacity)                         # x[entries, 2]
-        self.scratch = np.zeros((CHUNKS, 27), dtype=np.int64)     # bucket lists per chunk
+        self.lo = np.zeros((CHUNKS, MAX_RUNS), dtype=np.int64)    # run scratch per chunk
+        self.hi = np.zeros((CHUNKS, MAX_RUNS), dtype=np.int64)
         self.n = 0
+
+    def set_cell_size(self, cell_size):
+        """Change the cell size (the largest query radius); takes effect at the next build."""
+        if not cell_size > 0.0:
+            raise ValueError(f'cell_size must be positive, got {cell_size}')
+        self.cell_size = float(cell_size)
+        self.inv_cell = 1.0 / self.cell_size
+        self.inv_slab = self.slabs / self.cell_size
 
     def build(self, x, n=None):
         """Sort the first ``n`` rows of ``x`` (N, 3) into the table (no allocation)."""
         n = x.shape[0] if n is None else int(n)
         if n > self.capacity:
             raise ValueError(f'{n} particles exceed the capacity {self.capacity}')
-        _build(x, n, self.inv_cell, self.mask, self.cell_start, self.entries, self.bucket,
-               self.sx, self.sy, self.sz)
+        _build(x, n, self.inv_cell, self.inv_slab, self.mask, self.cell_start, self.entries,
+               self.bucket, self.sx, self.sy, self.sz)
         self.n = n
 
     def query_pairs(self, radius):
-        """All pairs ``(i, j)``, ``i < j``, closer than ``radius`` (<= cell size), as a sorted
-        (M, 2) array. Allocates: for tests and tools, not for the step."""
+        """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius`` (<= cell size), as a
+        sorted (M, 2) array. Allocates: for tests and tools, not for the step."""
         if radius > self.cell_size:
             raise ValueError('radius must not exceed the cell size')
         n = self.n
+        args = (n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
+                self.inv_slab, self.slabs, self.mask, float(radius), self.lo, self.hi)
         counts = np.zeros(n, dtype=np.int64)
-        _count_pairs(n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
-                     self.mask, float(radius), self.scratch, counts)
+        _neighbour_counts(*args, counts, np.zeros(0, dtype=np.int64))
         start = np.concatenate(([0], np.cumsum(counts)))
-        others = np.empty(start[-1], dtype=np.int64)
-        _list_pairs(n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
-                    self.mask, float(radius), self.scratch, start, others)
+        others = np.full(max(start[-1], 1), -1, dtype=np.int64)
+        _neighbour_counts(*args, start, others)
         first = np.repeat(np.arange(n), counts)
-        pairs = np.column_stack([first, others])
+        pairs = np.column_stack([first, others[:start[-1]]])
+        if len(np.unique(pairs, axis=0)) != len(pairs):
+            raise AssertionError('a neighbour was found twice')
         pairs = pairs[pairs[:, 0] < pairs[:, 1]]
         return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 

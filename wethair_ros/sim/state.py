@@ -9,8 +9,10 @@ import numpy as np
 
 
 class HairState:
-    """Guide particles of all strands (paper II: a porous particle has mass, density,
-    saturation, position, force and velocity)."""
+    """Guide particles of all strands.
+
+    Paper II: a porous particle has mass, density, saturation, position, force and velocity.
+    """
 
     def __init__(self, rest_local, strand_offset, strand_count, hair_radius, mass_dry):
         rest_local = np.ascontiguousarray(rest_local, dtype=np.float64)
