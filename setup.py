@@ -31,6 +31,7 @@ setup(
         ],
         'test': [
             'pytest>=8,<10',
+            'pyyaml>=6,<7',
             'flake8>=7,<8',
             'pydocstyle>=6.3,<7',
             'matplotlib>=3.8,<4',

@@ -58,10 +58,10 @@ TABLES = {'interface': interface_table, 'parameters': parameter_table}
 def render(text):
     """``text`` with every generated block replaced by its current contents."""
     for key, make in TABLES.items():
-        pattern = re.compile(rf'(<!-- {key}:begin -->\n).*?(\n<!-- {key}:end -->)', re.S)
+        pattern = re.compile(rf'(<!-- {key}:begin -->\n).*?(<!-- {key}:end -->)', re.S)
         if not pattern.search(text):
             raise ValueError(f'README has no <!-- {key}:begin/end --> block')
-        text = pattern.sub(lambda m: m.group(1) + make() + m.group(2), text)
+        text = pattern.sub(lambda m: m.group(1) + make() + '\n' + m.group(2), text)
     return text
 
 

@@ -22,43 +22,39 @@ by side give about twice that, a clump proportionally more.
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_buckets, sorted_cell
+from .neighbours import (FASTMATH, SpatialHash, chunk_range, gather_runs, gather_sorted,
+                         grid_cell)
 
-
-@njit(cache=True, parallel=True)
-def gather_sorted(entries, n, values, out):
-    """``out[k] = values[entries[k]]``: a per-particle field in the grid's sorted order."""
-    for k in prange(n):
-        out[k] = values[entries[k]]
+SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 27 cubes
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, mask, h, sorted_mass,
-                   sorted_strand, scratch, density, density_other):
+def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, h,
+                   sorted_mass, sorted_strand, lo_runs, hi_runs, density, density_other):
     """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``); mass and
     strand are given in the grid's sorted order. Each particle writes only its own entries of
     ``density`` and ``density_other``."""
     inv_h2 = 1.0 / (h * h)
-    chunks = scratch.shape[0]
+    chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
-        buckets = scratch[c]
-        count = 0
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        runs = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            cell = sorted_cell(sx, sy, sz, k, inv_cell)
-            if k == k0 or cell != last:   # sorted order: runs of particles share a cell
-                count = gather_buckets(cell[0], cell[1], cell[2], cell_start, mask, buckets)
-                last = cell
             xi = sx[k]
             yi = sy[k]
             zi = sz[k]
+            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
+            if k == k0 or cell != last:   # sorted order: runs of particles share a cell
+                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                last = cell
             si = sorted_strand[k]
             rho = 0.0
             rho_other = 0.0
-            for t in range(count):
-                b = buckets[t]
-                for kk in range(np.uint64(cell_start[b]), np.uint64(cell_start[b + 1])):
+            for t in range(runs):
+                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
                     dx = sx[kk] - xi
                     dy = sy[kk] - yi
                     dz = sz[kk] - zi
@@ -101,7 +97,7 @@ class DensityPass:
     ``rho_cohesion`` (the density eq. 1 uses, see the module docstring)."""
 
     def __init__(self, state, h):
-        self.grid = SpatialHash(state.n, h)
+        self.grid = SpatialHash(state.n, h, slabs=SLABS)
         self.rho_cohesion = np.zeros(state.n)
         self.sorted_mass = np.zeros(state.n)
         self.sorted_strand = np.zeros(state.n, dtype=np.int32)
@@ -110,8 +106,7 @@ class DensityPass:
     def set_support(self, state, h):
         """Change the support ``h = alpha * d0`` (recomputes the rest-shape normalisation)."""
         self.h = float(h)
-        self.grid.cell_size = self.h        # the cell equals the support: 27 cells suffice
-        self.grid.inv_cell = 1.0 / self.h
+        self.grid.set_cell_size(self.h)     # the cell equals the support
         self.isolated = isolated_kernel_sum(state.rest_local, state.strand_offset,
                                             state.strand_count, self.h)
 
@@ -126,6 +121,7 @@ class DensityPass:
         gather_sorted(grid.entries, state.n, state.mass, self.sorted_mass)
         gather_sorted(grid.entries, state.n, state.strand, self.sorted_strand)
         density_kernel(state.n, grid.cell_start, grid.entries, grid.sx, grid.sy, grid.sz,
-                       grid.inv_cell, grid.mask, self.h, self.sorted_mass, self.sorted_strand,
-                       grid.scratch, state.density, state.density_other)
+                       grid.inv_cell, grid.inv_slab, grid.slabs, grid.mask, self.h,
+                       self.sorted_mass, self.sorted_strand, grid.lo, grid.hi, state.density,
+                       state.density_other)
         np.divide(state.density, self.isolated, out=self.rho_cohesion)
