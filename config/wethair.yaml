@@ -33,7 +33,11 @@
     groom.kind: "scalp"
     # Cem Yuksel .hair file, used when groom.kind is 'file' (read-only)
     groom.file: ""
-    # number of guide strands on the scalp cap range 1 .. 100000 (read-only)
+    # metres per unit of groom.file (0.01: a file in centimetres) range 1e-06 .. 1000 (read-only)
+    groom.file_scale: 0.01
+    # up axis of groom.file (y: converted to REP-103 Z up) one of z | y (read-only)
+    groom.file_up_axis: "z"
+    # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
     groom.strands: 1000
     # guide particles per strand (root included) range 3 .. 256 (read-only)
     groom.particles_per_strand: 32

@@ -149,6 +149,20 @@ def vectors(col, width=3):
     return col.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, width)
 
 
+def glue_strips(strips):
+    """The vertices of logged line strips, a strip that starts where the previous one ended
+    (a colour change inside a strand) continuing it without repeating the shared vertex."""
+    lengths = strips.values.value_lengths().to_numpy(zero_copy_only=False)
+    flat = vectors(strips.values)
+    pieces, start = [], 0
+    for n in lengths:
+        strip = flat[start:start + n]
+        start += n
+        continues = bool(pieces) and np.array_equal(pieces[-1][-1], strip[0])
+        pieces.append(strip[1:] if continues else strip)
+    return np.concatenate(pieces)
+
+
 def rerun_verify(path):
     return subprocess.run([RERUN_CLI, 'rrd', 'verify', str(path)], capture_output=True,
                           text=True, timeout=60)
@@ -316,12 +330,9 @@ def test_strands_follow_the_curves_coloured_along_their_length(recording, groom)
     colours = column(batches, 'LineStrips3D:colors')[0].values.to_numpy(zero_copy_only=False)
     lengths = strips.values.value_lengths().to_numpy(zero_copy_only=False)
     assert colours.size == lengths.size                          # one colour per strip
-    # All strip vertices are curve vertices, and every curve vertex is drawn.
-    drawn = strips.values.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, 3)
-    curve = groom.positions[groom.curve_index]
-    assert drawn.shape[0] >= curve.shape[0]
-    assert np.allclose(np.unique(drawn.round(6), axis=0), np.unique(curve.round(6), axis=0),
-                       atol=1e-6)
+    # Glued back together, the strips are exactly the strand curves, in order.
+    assert np.array_equal(glue_strips(strips), groom.positions[groom.curve_index]
+                          .astype(np.float32))
     # Wetness visible along a strand: the root run is dry-coloured, the tip run wet-coloured.
     rgba = colours.astype(np.uint32)
     red, blue = rgba >> 24, (rgba >> 8) & 0xFF
@@ -361,11 +372,9 @@ def test_max_strands_logs_only_the_picked_strands(tmp_path, groom):
     assert list_lengths(guides).tolist() == [np.count_nonzero(on_picked & (groom.refined == 0))]
     assert list_lengths(refined).tolist() == [np.count_nonzero(on_picked & (groom.refined == 1))]
     strips = column(entities['/world/hair/strands']['temporal'], 'LineStrips3D:strips')[0]
-    drawn = strips.values.flatten().flatten().to_numpy(zero_copy_only=False).reshape(-1, 3)
     wanted = np.concatenate([groom.curve_index[o:o + c] for o, c in
                              zip(groom.curve_offset[picked], groom.curve_count[picked])])
-    assert np.allclose(np.unique(drawn.round(6), axis=0),
-                       np.unique(groom.positions[wanted].round(6), axis=0), atol=1e-6)
+    assert np.array_equal(glue_strips(strips), groom.positions[wanted].astype(np.float32))
     # The full-groom counts still go to the statistics.
     total = scalars(entities['/stats/particles/total']['temporal'])
     assert total.tolist() == [groom.count]

@@ -224,10 +224,10 @@ class PosePlayer(Node):
 
 def main(args=None):
     """Entry point of ``wethair_pose_player``; returns the exit status."""
-    # rclpy's own handlers for SIGINT and SIGTERM shut the context down and wake the executor
-    # even while it waits (a Python-level handler would only run at the next timer tick, never
-    # with use_sim_time and no /clock); spin then raises ExternalShutdownException or
-    # KeyboardInterrupt, both a clean exit.
+    # rclpy's own handlers for SIGINT and SIGTERM (installed by init) shut the context down and
+    # wake the executor from C, even while it waits; a Python-level SIGTERM handler would only
+    # run when the executor next wakes up. Spin then raises ExternalShutdownException or
+    # KeyboardInterrupt, both a clean exit (0).
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
     # The executor exists before the node can be seen, so no signal interrupts its set-up.
     executor = SingleThreadedExecutor()

@@ -113,7 +113,8 @@ def colour_runs(saturation, counts, levels=COLOUR_LEVELS):
     """
     counts = np.asarray(counts, dtype=np.int64)
     n = int(counts.sum())
-    band = np.minimum((np.clip(saturation, 0.0, 1.0) * levels).astype(np.int64), levels - 1)
+    saturation = np.clip(np.nan_to_num(saturation, nan=0.0), 0.0, 1.0)
+    band = np.minimum((saturation * levels).astype(np.int64), levels - 1)
     strand_start = np.zeros(n, dtype=bool)
     strand_end = np.zeros(n, dtype=bool)
     ends = np.cumsum(counts)

@@ -150,6 +150,8 @@ def from_params(params):
                          params['groom.seed'])
     if kind == 'file':
         from .hairfile import load_groom
-        rest_local, offsets, counts = load_groom(params['groom.file'], m)
+        rest_local, offsets, counts = load_groom(
+            params['groom.file'], m, scale=params['groom.file_scale'],
+            up_axis=params['groom.file_up_axis'], max_strands=params['groom.strands'])
         return Groom(rest_local, offsets, counts, collide_with_head=True)
     raise ValueError(f"unknown groom.kind '{kind}'")

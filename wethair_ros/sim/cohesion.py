@@ -1,0 +1,549 @@
+"""Cohesion between wet strands (eqs. 1-2), the minimum distance between strands, and water
+exchange between touching strands.
+
+Eq. 1, between particles i, j of *different* strands::
+
+    F_ij = -delta * S_mean * U_atten * rho_i * rho_j * C(|x_i - x_j|) * (x_i - x_j) / |x_i - x_j|
+
+Sign: with ``C >= 0`` the force on i points along ``-(x_i - x_j)``, toward j: attraction, as
+printed (the Akinci 2013 cohesion force has the same form). ``F_ji = -F_ij``; each particle
+sums its own pair terms, computed with bitwise-identical operands from both sides, so the
+forces cancel to round-off.
+
+* ``rho``: eq. 3's raw density is dominated by the particle's own strand (5.25 m for a straight
+  strand at alpha = 4), so eq. 1 uses ``density.DensityPass.rho_cohesion = density / g``, eq.
+  3 divided by the own-strand kernel sum of the rest shape: a lone strand at rest has ``rho =
+  m`` (kg), two strands side by side about ``2 m``, a clump more.
+* ``S_mean``: ``pair`` (default, Lin 2014): the mean of S_i and S_j, so a dry pair feels
+  nothing and cohesion appears where the water is; ``global``: the mean saturation of all
+  particles (the paper's wording, "the mean saturation of hair particles").
+* ``U_atten``: the paper's damping coefficient for hair under water; here the overall scale,
+  in N m^3 / kg^2 (with ``rho`` in kg and ``C`` in 1/m^3 the force is in N). The default 1.0
+  gives two soaked strands 6 mm apart (m = 1e-4 kg, R = 2 mm, h = 16 mm) about 5 m/s^2 of
+  pull toward each other, half of gravity (see ``test_cohesion``).
+
+Eq. 2's kernel ``C(r)``, ``R = r_a + r_b``; ``u = q / h``, ``a(u) = (1 - u)^3 u^3`` and the
+printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
+
+* ``literal``: as printed, ``q = (r + h/2 - R) R / h`` for ``R < r <= h``. ``q`` only spans
+  ``(R/2, 3R/2 - R^2/h]``, so ``C`` is small, grows all the way to ``h`` and then jumps to 0:
+  the strongest pull sits at the cutoff. Kept for comparison.
+* ``shifted`` (default): Akinci 2013's full kernel ``A(q) = a(u)`` for ``u > 1/2``, ``2 a(u) -
+  1/64`` for ``u <= 1/2``, moved so that its zero ``q0 = 0.2729 h`` sits at ``R``: ``q = r - R
+  + q0``, support ``R < r < R + (1 - q0/h) h``. Zero below ``R`` (overlap, no adhesion), then
+  the pull grows in proportion to ``r - R`` (the paper's wording), peaks at ``R + (1/2 - q0/h)
+  h`` (5.6 mm for R = 2 mm, h = 16 mm) and falls smoothly to 0 at the cutoff (13.6 mm).
+  Continuous at both ends, attractive in between. Akinci's repulsive core (``u < q0/h``) is
+  replaced by the hard minimum distance of ``StrandSeparation``.
+* ``remapped``: the same ``A(q)`` with ``[R, h]`` mapped linearly onto ``[q0, h]``; continuous
+  at both ends too, support ending at ``h``.
+* ``shifted_peak``, ``remapped_peak``: the readings with ``q(R) = h/2`` (METHOD.md §2). They
+  put Akinci's *peak* at ``R``: ``C`` jumps from 0 to its maximum ``1 / (2 h^3)`` at contact,
+  which is exactly where the minimum distance holds particles, so the force flickers between
+  0 and its maximum. Available, not recommended.
+
+The minimum distance (``StrandSeparation``): no reading repels at short range, so particles of
+different strands closer than ``R`` are pushed apart on the predicted positions, before the
+follow-the-leader pass. Jacobi iterations with averaging: each particle moves by the mean of
+its pair corrections, a pair's correction split by inverse mass (roots have none), so a pair
+alone is resolved in one iteration and the pair's mass centre stays put.
+
+Water exchange (``WaterExchange``): touching particles of different strands (closer than
+``contact * R``) swap water, ``q_ij = k_ij c_ij (S_j - S_i)`` with ``c_ij = C_i C_j / (C_i +
+C_j)`` (``C`` the water capacities: what moves ``k_ij = 1`` of the way to a common
+saturation). ``k_ij = min(1 - exp(-rate dt), 1 / max(n_i, n_j))`` with ``n`` the contact
+counts: an isolated pair relaxes as ``exp(-rate t)`` whatever ``dt``; the cap keeps every new
+``S_i`` a convex combination of old saturations, so ``S`` stays in [0, 1] for any rate. What
+i loses j gains, exactly: total water is conserved to round-off.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .neighbours import (SpatialHash, chunk_range, gather_runs, gather_sorted, grid_cell)
+
+LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
+KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
+           'shifted_peak': SHIFTED_PEAK, 'remapped_peak': REMAPPED_PEAK}
+S_MEAN = ('pair', 'global')
+# Zero of Akinci's kernel in units of h: 2 (1-u)^3 u^3 = 1/64, i.e. (1-u) u = 2^(-7/3).
+Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
+SLABS = 4                 # z slabs per cell of the cohesion grid (see neighbours)
+CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
+
+
+# --- eq. 2 --------------------------------------------------------------------------------
+@njit(cache=True)
+def _cube_bump(u):
+    """``(1 - u)^3 u^3``."""
+    t = (1.0 - u) * u
+    return t * t * t
+
+
+@njit(cache=True)
+def _akinci(q, h):
+    """Akinci 2013's cohesion kernel with the paper's normalisation ``32 / h^9``."""
+    u = q / h
+    if u <= 0.0 or u >= 1.0:
+        return 0.0
+    a = _cube_bump(u)
+    if u <= 0.5:
+        a = 2.0 * a - 1.0 / 64.0
+    return 32.0 / (h * h * h) * a
+
+
+@njit(cache=True)
+def kernel_c(code, r, big_r, h):
+    """Eq. 2's ``C(r)`` in the reading ``code`` (see the module docstring), >= 0."""
+    if not r > big_r:
+        return 0.0                            # overlapping hairs: no adhesion
+    if code == LITERAL:
+        if r > h:
+            return 0.0
+        q = (r + 0.5 * h - big_r) * big_r / h
+        return 32.0 / (h * h * h) * _cube_bump(q / h)
+    if code == SHIFTED:
+        return max(_akinci(r - big_r + Q0 * h, h), 0.0)
+    if code == REMAPPED:
+        if r > h:
+            return 0.0
+        return max(_akinci(Q0 * h + (r - big_r) * (1.0 - Q0) * h / (h - big_r), h), 0.0)
+    if code == SHIFTED_PEAK:
+        q = r - big_r + 0.5 * h
+        return 32.0 / (h * h * h) * _cube_bump(q / h) if q < h else 0.0
+    if r > h:                                 # REMAPPED_PEAK
+        return 0.0
+    q = 0.5 * h + (r - big_r) * 0.5 * h / (h - big_r)
+    return 32.0 / (h * h * h) * _cube_bump(q / h)
+
+
+def kernel_support(code, big_r, h):
+    """Distance beyond which ``C`` is 0."""
+    if code == SHIFTED:
+        return big_r + (1.0 - Q0) * h
+    if code == SHIFTED_PEAK:
+        return big_r + 0.5 * h
+    return h
+
+
+def cohesion_kernel(r, big_r, h, reading='shifted'):
+    """Eq. 2 in NumPy for arrays ``r`` (and ``big_r``); ``reading`` is one of ``KERNELS`` or
+    ``'akinci'`` (Akinci 2013 itself, with its ``1/pi`` and repulsive core, for plots)."""
+    r = np.asarray(r, dtype=np.float64)
+    big_r = np.broadcast_to(np.asarray(big_r, dtype=np.float64), r.shape)
+
+    def bump(q):
+        u = q / h
+        return np.where((u > 0.0) & (u < 1.0), ((1.0 - u) * u) ** 3, 0.0)
+
+    def akinci(q):
+        u = q / h
+        a = np.where(u <= 0.5, 2.0 * bump(q) - 1.0 / 64.0, bump(q))
+        return np.where((u > 0.0) & (u < 1.0), 32.0 / h ** 3 * a, 0.0)
+
+    beyond = r > big_r
+    with np.errstate(divide='ignore', invalid='ignore'):
+        if reading == 'akinci':
+            return akinci(r) / np.pi
+        if reading == 'literal':
+            c = 32.0 / h ** 3 * bump((r + 0.5 * h - big_r) * big_r / h) * (r <= h)
+        elif reading == 'shifted':
+            c = np.maximum(akinci(r - big_r + Q0 * h), 0.0)
+        elif reading == 'remapped':
+            q = Q0 * h + (r - big_r) * (1.0 - Q0) * h / (h - big_r)
+            c = np.maximum(akinci(q), 0.0) * (r <= h)
+        elif reading == 'shifted_peak':
+            c = 32.0 / h ** 3 * bump(r - big_r + 0.5 * h)
+        elif reading == 'remapped_peak':
+            c = 32.0 / h ** 3 * bump(0.5 * h + (r - big_r) * 0.5 * h / (h - big_r)) * (r <= h)
+        else:
+            raise ValueError(f"unknown kernel reading '{reading}'")
+    return np.where(beyond, c, 0.0)
+
+
+# --- eq. 1 --------------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                    lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, scale,
+                    s_global, force):
+    """Eq. 1 summed per particle over particles of other strands: ``force[i] = sum_j F_ij``.
+    Sorted-order inputs ``s_*``; ``scale = delta * U_atten``; ``s_global < 0`` selects the pair
+    mean of the saturations, else it is ``S_mean``."""
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        runs = 0
+        last = (np.int64(0), np.int64(0), np.int64(0))
+        for k in range(k0, k1):
+            xi = sx[k]
+            yi = sy[k]
+            zi = sz[k]
+            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
+            if k == k0 or cell != last:
+                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                last = cell
+            si = s_strand[k]
+            fx = 0.0
+            fy = 0.0
+            fz = 0.0
+            for t in range(runs):
+                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+                    if s_strand[kk] == si:
+                        continue                      # own strand: no cohesion
+                    s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
+                    if s == 0.0:
+                        continue                      # dry pair
+                    dx = xi - sx[kk]
+                    dy = yi - sy[kk]
+                    dz = zi - sz[kk]
+                    r = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    cr = kernel_c(code, r, s_radius[k] + s_radius[kk], h)
+                    if cr == 0.0:
+                        continue
+                    f = -scale * s * (s_rho[k] * s_rho[kk]) * cr / r
+                    fx += f * dx
+                    fy += f * dy
+                    fz += f * dz
+            i = entries[k]
+            force[i, 0] = fx
+            force[i, 1] = fy
+            force[i, 2] = fz
+
+
+def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=0.08,
+                       u_atten=1.0, s_mean='pair'):
+    """Eq. 1 by brute force O(N^2) in NumPy: the (N, 3) total cohesion force per particle."""
+    d = x[:, None, :] - x[None, :, :]
+    r = np.sqrt((d ** 2).sum(axis=2))
+    c = cohesion_kernel(r, radius[:, None] + radius[None, :], h, reading)
+    if s_mean == 'pair':
+        s = 0.5 * (saturation[:, None] + saturation[None, :])
+    else:
+        s = np.full_like(r, saturation.mean())
+    pull = (strand[:, None] != strand[None, :]) & (c > 0.0)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        f = np.where(pull, -delta * u_atten * s * (rho[:, None] * rho[None, :]) * c / r, 0.0)
+    return (f[:, :, None] * d).sum(axis=1)
+
+
+class CohesionPass:
+    """Eq. 1 every step, into ``state.force`` (overwritten) or a given (N, 3) array."""
+
+    def __init__(self, state, h=0.016, kernel='shifted', delta=0.08, u_atten=1.0,
+                 s_mean='pair'):
+        n = state.n
+        self.grid = SpatialHash(n, 1.0, slabs=SLABS)
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+        self.s_sat = np.zeros(n)
+        self.s_rho = np.zeros(n)
+        self.h = self.code = self.delta = self.u_atten = self.s_mean = None
+        self.configure(state, h, kernel, delta, u_atten, s_mean)
+
+    def configure(self, state, h=None, kernel=None, delta=None, u_atten=None, s_mean=None):
+        """Change parameters (``None`` keeps the current value)."""
+        if kernel is not None:
+            if kernel not in KERNELS:
+                raise ValueError(f"unknown kernel reading '{kernel}'")
+            self.code = KERNELS[kernel]
+        if s_mean is not None:
+            if s_mean not in S_MEAN:
+                raise ValueError(f"s_mean must be one of {S_MEAN}")
+            self.s_mean = s_mean
+        self.h = float(h) if h is not None else self.h
+        self.delta = float(delta) if delta is not None else self.delta
+        self.u_atten = float(u_atten) if u_atten is not None else self.u_atten
+        self.support = kernel_support(self.code, 2.0 * float(state.radius.max()), self.h)
+        self.grid.set_cell_size(self.support)
+
+    def run(self, state, rho, out=None):
+        """Write eq. 1's total force on every particle into ``out`` (default ``state.force``);
+        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``)."""
+        out = state.force if out is None else out
+        n = state.n
+        s_global = float(state.saturation[:n].mean()) if self.s_mean == 'global' else -1.0
+        scale = self.delta * self.u_atten
+        if s_global == 0.0 or scale == 0.0:
+            out[:n] = 0.0
+            return
+        g = self.grid
+        g.build(state.x, n)
+        gather_sorted(g.entries, n, state.strand, self.s_strand)
+        gather_sorted(g.entries, n, state.radius, self.s_radius)
+        gather_sorted(g.entries, n, state.saturation, self.s_sat)
+        gather_sorted(g.entries, n, rho, self.s_rho)
+        cohesion_forces(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
+                        g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
+                        self.s_rho, self.code, self.h, scale, s_global, out)
+
+
+# --- minimum distance between strands -------------------------------------------------------
+@njit(cache=True, parallel=True)
+def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                    lo_runs, hi_runs, s_strand, s_radius, s_w, delta, contacts):
+    """One Jacobi iteration: ``delta[i]`` = mean over the other-strand particles j closer than
+    ``R_ij`` of ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r``; ``contacts[i]`` counts
+    them."""
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        runs = 0
+        last = (np.int64(0), np.int64(0), np.int64(0))
+        for k in range(k0, k1):
+            xi = sx[k]
+            yi = sy[k]
+            zi = sz[k]
+            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
+            if k == k0 or cell != last:
+                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                last = cell
+            i = entries[k]
+            si = s_strand[k]
+            ddx = 0.0
+            ddy = 0.0
+            ddz = 0.0
+            count = 0
+            for t in range(runs):
+                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+                    if s_strand[kk] == si:
+                        continue
+                    dx = xi - sx[kk]
+                    dy = yi - sy[kk]
+                    dz = zi - sz[kk]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    big_r = s_radius[k] + s_radius[kk]
+                    if not r2 < big_r * big_r:
+                        continue
+                    w_sum = s_w[k] + s_w[kk]
+                    if w_sum == 0.0:
+                        continue                      # two roots: nothing can move
+                    r = math.sqrt(r2)
+                    if r > 1e-9 * big_r:
+                        scale = s_w[k] / w_sum * (big_r - r) / r
+                    else:                             # coincident: split along x by index
+                        dx = 1.0 if i < entries[kk] else -1.0
+                        dy = 0.0
+                        dz = 0.0
+                        scale = s_w[k] / w_sum * big_r
+                    ddx += scale * dx
+                    ddy += scale * dy
+                    ddz += scale * dz
+                    count += 1
+            if count > 0:
+                ddx /= count
+                ddy /= count
+                ddz /= count
+            delta[i, 0] = ddx
+            delta[i, 1] = ddy
+            delta[i, 2] = ddz
+            contacts[i] = count
+
+
+@njit(cache=True, parallel=True)
+def _apply_delta(p, delta, n):
+    for i in prange(n):
+        p[i, 0] += delta[i, 0]
+        p[i, 1] += delta[i, 1]
+        p[i, 2] += delta[i, 2]
+
+
+@njit(cache=True, parallel=True)
+def _inverse_mass(mass, is_root, n, w):
+    for i in prange(n):
+        w[i] = 0.0 if is_root[i] else 1.0 / mass[i]
+
+
+def separate_strands_reference(p, strand, radius, inv_mass, iterations):
+    """``StrandSeparation.run`` by brute force in NumPy; returns the new positions."""
+    p = np.array(p, dtype=np.float64)
+    n = len(p)
+    big_r = radius[:, None] + radius[None, :]
+    w_sum = inv_mass[:, None] + inv_mass[None, :]
+    index = np.arange(n)
+    for _ in range(iterations):
+        d = p[:, None, :] - p[None, :, :]
+        r = np.sqrt((d ** 2).sum(axis=2))
+        near = (strand[:, None] != strand[None, :]) & (r < big_r) & (w_sum > 0.0)
+        coincident = near & ~(r > 1e-9 * big_r)
+        axis = np.where(index[:, None] < index[None, :], 1.0, -1.0)
+        d = np.where(coincident[:, :, None], 0.0, d)
+        d[:, :, 0] = np.where(coincident, axis, d[:, :, 0])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            share = np.where(near, inv_mass[:, None] / w_sum, 0.0)
+            length = np.where(coincident, big_r, (big_r - r) / r)
+            scale = np.where(near, share * length, 0.0)
+        count = near.sum(axis=1)
+        step = (scale[:, :, None] * d).sum(axis=1) / np.maximum(count, 1)[:, None]
+        p += step
+    return p
+
+
+class StrandSeparation:
+    """Keep particles of different strands at least ``R = r_a + r_b`` apart (predicted
+    positions, before follow-the-leader)."""
+
+    def __init__(self, state, iterations=4):
+        n = state.n
+        self.iterations = int(iterations)
+        self.grid = SpatialHash(n, 2.0 * float(state.radius.max()))
+        self.inv_mass = np.zeros(n)
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+        self.s_w = np.zeros(n)
+        self.delta = np.zeros((n, 3))
+        self.contacts = np.zeros(n, dtype=np.int32)
+
+    def run(self, p, state, iterations=None):
+        """Project ``p`` (N, 3) in place; return the number of particles that were still
+        closer than R to another strand in the last iteration."""
+        n = state.n
+        g = self.grid
+        _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
+        moved = 0
+        for _ in range(self.iterations if iterations is None else int(iterations)):
+            g.build(p, n)
+            gather_sorted(g.entries, n, state.strand, self.s_strand)
+            gather_sorted(g.entries, n, state.radius, self.s_radius)
+            gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+            separation_step(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell,
+                            g.inv_slab, g.slabs, g.mask, g.lo, g.hi, self.s_strand,
+                            self.s_radius, self.s_w, self.delta, self.contacts)
+            moved = int(np.count_nonzero(self.contacts[:n]))
+            if moved == 0:
+                break
+            _apply_delta(p, self.delta, n)
+        return moved
+
+
+# --- water exchange across strands ----------------------------------------------------------
+@njit(cache=True, parallel=True)
+def contact_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                   lo_runs, hi_runs, s_strand, s_radius, contact, counts):
+    """``counts[k]`` (sorted order): particles of other strands closer than
+    ``contact * R``."""
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        for k in range(k0, k1):
+            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+            runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+            found = 0
+            for t in range(runs):
+                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+                    dx = sx[k] - sx[kk]
+                    dy = sy[k] - sy[kk]
+                    dz = sz[k] - sz[kk]
+                    reach = contact * (s_radius[k] + s_radius[kk])
+                    if (s_strand[kk] != s_strand[k]
+                            and dx * dx + dy * dy + dz * dz < reach * reach):
+                        found += 1
+            counts[k] = found
+
+
+@njit(cache=True, parallel=True)
+def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                  lo_runs, hi_runs, s_strand, s_radius, s_sat, s_cap, counts, contact, k_rate,
+                  water_in):
+    """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over touching particles of other
+    strands (kg); pair terms are exact negatives of each other."""
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        for k in range(k0, k1):
+            q = 0.0
+            if counts[k] > 0:
+                cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                for t in range(runs):
+                    for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+                        if s_strand[kk] == s_strand[k]:
+                            continue
+                        dx = sx[k] - sx[kk]
+                        dy = sy[k] - sy[kk]
+                        dz = sz[k] - sz[kk]
+                        reach = contact * (s_radius[k] + s_radius[kk])
+                        if not dx * dx + dy * dy + dz * dz < reach * reach:
+                            continue
+                        cap_sum = s_cap[k] + s_cap[kk]
+                        if cap_sum <= 0.0:
+                            continue
+                        k_pair = min(k_rate, 1.0 / max(counts[k], counts[kk]))
+                        q += k_pair * (s_cap[k] * s_cap[kk] / cap_sum) * (s_sat[kk] - s_sat[k])
+            water_in[entries[k]] = q
+
+
+@njit(cache=True, parallel=True)
+def _apply_water(saturation, water_capacity, water_in, n):
+    for i in prange(n):
+        if water_capacity[i] > 0.0:
+            s = saturation[i] + water_in[i] / water_capacity[i]
+            saturation[i] = min(max(s, 0.0), 1.0)   # round-off only: S_new is convex
+
+
+def exchange_across_strands_reference(x, saturation, water_capacity, strand, radius, rate, dt,
+                                      contact=CONTACT):
+    """``WaterExchange.run`` by brute force in NumPy; returns the new saturations."""
+    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
+    reach = contact * (radius[:, None] + radius[None, :])
+    touch = (strand[:, None] != strand[None, :]) & (d2 < reach * reach)
+    counts = touch.sum(axis=1)
+    k_rate = 1.0 - np.exp(-rate * dt)
+    k_pair = np.minimum(k_rate, 1.0 / np.maximum(np.maximum(counts[:, None], counts[None, :]),
+                                                 1))
+    cap_sum = water_capacity[:, None] + water_capacity[None, :]
+    with np.errstate(divide='ignore', invalid='ignore'):
+        c = np.where(cap_sum > 0.0,
+                     water_capacity[:, None] * water_capacity[None, :] / cap_sum, 0.0)
+    q = np.where(touch, k_pair * c * (saturation[None, :] - saturation[:, None]), 0.0)
+    water_in = q.sum(axis=1)
+    with np.errstate(divide='ignore', invalid='ignore'):
+        s = np.where(water_capacity > 0.0, saturation + water_in / water_capacity, saturation)
+    return np.clip(s, 0.0, 1.0)
+
+
+class WaterExchange:
+    """Saturation diffusion between touching particles of different strands
+    (``wetness.diffusion_across``), water-conserving."""
+
+    def __init__(self, state, contact=CONTACT):
+        n = state.n
+        self.contact = float(contact)
+        self.grid = SpatialHash(n, 2.0 * self.contact * float(state.radius.max()))
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+        self.s_sat = np.zeros(n)
+        self.s_cap = np.zeros(n)
+        self.counts = np.zeros(n, dtype=np.int64)
+        self.water_in = np.zeros(n)
+
+    def run(self, state, dt, rate, water_capacity=None):
+        """Exchange water for ``dt`` seconds at ``rate`` (1/s), updating
+        ``state.saturation``. ``water_capacity`` (N,) is the water a particle holds at S = 1
+        (default: ``state.mass_dry``; pass ``SaturationPass.water_capacity`` to share its
+        water balance)."""
+        if not rate > 0.0:
+            return
+        n = state.n
+        cap = state.mass_dry if water_capacity is None else water_capacity
+        g = self.grid
+        g.build(state.x, n)
+        gather_sorted(g.entries, n, state.strand, self.s_strand)
+        gather_sorted(g.entries, n, state.radius, self.s_radius)
+        gather_sorted(g.entries, n, state.saturation, self.s_sat)
+        gather_sorted(g.entries, n, cap, self.s_cap)
+        args = (n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab, g.slabs,
+                g.mask, g.lo, g.hi, self.s_strand, self.s_radius)
+        contact_counts(*args, self.contact, self.counts)
+        exchange_flux(*args, self.s_sat, self.s_cap, self.counts, self.contact,
+                      1.0 - math.exp(-rate * dt), self.water_in)
+        _apply_water(state.saturation, cap, self.water_in, n)
