@@ -11,19 +11,20 @@ coordinate enters with factor 1, so the slabs of one column fill consecutive buc
 + 1]]`` are the particles of bucket ``b``, contiguous, and ``sx, sy, sz`` hold their
 coordinates in that order. Because consecutive buckets are consecutive in ``entries``, the
 ``2 * slabs + 1`` slabs of a column that a query needs are ONE contiguous run, and a query
-within ``cell_size`` is at most 9 runs (``slabs = 1`` gives the classic 27 cells). Long runs
+within ``cell_size`` is at most 9 runs (``slabs = 1`` gives the classic 27 cells;
+``point_runs`` with a radius of at most half the cell needs only 2 x 2 columns). Long runs
 over sorted coordinates vectorise; loop over ``np.uint64`` indices, since with signed ones
 numba's negative-index wrap-around keeps LLVM from vectorising (about 4x slower).
 
 Two cells can share a bucket (a hash collision): the distance test of the caller drops the
-foreign cell's particles. Runs of one query that share buckets are merged (sorted, then
-overlaps joined), so no bucket is visited twice and every neighbour is found exactly once.
+foreign cell's particles. Runs of one query that share buckets are merged (sorted, overlaps
+joined), so no bucket is visited twice and every neighbour is found exactly once.
 
 Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so runs of
 consecutive particles share a cell and reuse the gathered runs)::
 
     cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-    m = gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
+    m = cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)   # or point_runs(...)
     for t in range(m):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
@@ -55,12 +56,14 @@ def next_power_of_two(n):
 
 @njit(cache=True)
 def cell_coord(v, inv_size):
-    """Integer cell coordinate of the scalar coordinate ``v``; far, infinite or NaN values
-    fall into the last cell instead of overflowing."""
+    """Integer cell coordinate of the scalar coordinate ``v``; far or infinite values are
+    clamped to +-CELL_LIMIT (NaN to +CELL_LIMIT) instead of overflowing."""
     c = np.floor(v * inv_size)
-    if not (c > -CELL_LIMIT and c < CELL_LIMIT):
-        c = CELL_LIMIT
-    return np.int64(c)
+    if c >= -CELL_LIMIT:
+        return np.int64(min(c, CELL_LIMIT))
+    if c < -CELL_LIMIT:
+        return np.int64(-CELL_LIMIT)
+    return np.int64(CELL_LIMIT)
 
 
 @njit(cache=True)
@@ -102,16 +105,17 @@ def _add_run(b0, length, cell_start, mask, lo, hi, m):
 
 
 @njit(cache=True)
-def gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
-    """Entry runs ``[lo[t], hi[t])`` holding every particle within ``cell_size`` of any point
-    of cell ``(cx, cy, cz)``: the 3 x 3 columns around it, slabs ``cz - slabs .. cz + slabs``.
-    Runs are sorted and disjoint (shared buckets merged); return how many."""
-    m = 0
-    for dx in range(-1, 2):
-        for dy in range(-1, 2):
-            m = _add_run(hash_cell(cx + dx, cy + dy, cz - slabs, mask), 2 * slabs + 1,
-                         cell_start, mask, lo, hi, m)
-    for a in range(1, m):                     # insertion sort by start (m <= 18)
+def _merge_runs(lo, hi, m):
+    """Make runs disjoint: with no overlap (the rule) leave them; else sort by start and join
+    overlapping ones, so no bucket is visited twice. Return the number of runs."""
+    overlap = False
+    for a in range(m):
+        for b in range(a + 1, m):
+            if lo[a] < hi[b] and lo[b] < hi[a]:
+                overlap = True
+    if not overlap:
+        return m
+    for a in range(1, m):                     # insertion sort by start (m <= MAX_RUNS)
         start, stop = lo[a], hi[a]
         b = a - 1
         while b >= 0 and lo[b] > start:
@@ -121,7 +125,7 @@ def gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
         lo[b + 1] = start
         hi[b + 1] = stop
     out = 0
-    for a in range(m):                        # join overlapping runs: no bucket twice
+    for a in range(m):
         if out > 0 and lo[a] < hi[out - 1]:
             if hi[a] > hi[out - 1]:
                 hi[out - 1] = hi[a]
@@ -130,6 +134,39 @@ def gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
             hi[out] = hi[a]
             out += 1
     return out
+
+
+@njit(cache=True)
+def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
+    """Entry runs ``[lo[t], hi[t])`` holding every particle of the cells ``x0..x1`` x ``y0..y1``
+    (columns, at most 3 x 3) x ``z0..z1`` (slabs): one run per column (two where it wraps
+    around the table), disjoint. Return how many."""
+    m = 0
+    for cx in range(x0, x1 + 1):
+        for cy in range(y0, y1 + 1):
+            m = _add_run(hash_cell(cx, cy, z0, mask), z1 - z0 + 1, cell_start, mask, lo, hi,
+                         m)
+    return _merge_runs(lo, hi, m)
+
+
+@njit(cache=True)
+def cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
+    """Runs holding every particle within ``cell_size`` of any point of cell ``(cx, cy,
+    cz)``: the 3 x 3 columns around it, slabs ``cz - slabs .. cz + slabs`` (27 cubes for
+    ``slabs = 1``). Depends on the cell only: compute once per run of particles."""
+    return box_runs(cx - 1, cx + 1, cy - 1, cy + 1, cz - slabs, cz + slabs, cell_start, mask,
+                    lo, hi)
+
+
+@njit(cache=True)
+def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
+    """Runs holding every particle within ``radius`` (<= cell size) of the point: the cells
+    the box ``[p - radius, p + radius]`` touches (2 x 2 columns when ``radius`` is at most
+    half the cell)."""
+    return box_runs(cell_coord(x - radius, inv_cell), cell_coord(x + radius, inv_cell),
+                    cell_coord(y - radius, inv_cell), cell_coord(y + radius, inv_cell),
+                    cell_coord(z - radius, inv_slab), cell_coord(z + radius, inv_slab),
+                    cell_start, mask, lo, hi)
 
 
 @njit(cache=True)
@@ -173,7 +210,8 @@ def gather_sorted(entries, n, values, out):
 def _neighbour_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                       radius, lo_runs, hi_runs, start, others):
     """Per particle, the number of others within ``radius`` (<= cell size); when ``others``
-    is not empty, also write their ids to ``others[start[i]:]``."""
+    is not empty, also write their ids to ``others[start[i]:]``. ``slabs = 0`` queries with
+    ``point_runs``, else with ``cell_runs``."""
     r2max = radius * radius
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
@@ -181,8 +219,12 @@ def _neighbour_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, sl
         lo = lo_runs[c]
         hi = hi_runs[c]
         for k in range(k0, k1):
-            cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-            m = gather_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
+            if slabs > 0:
+                cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+                m = cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
+            else:
+                m = point_runs(sx[k], sy[k], sz[k], radius, inv_cell, inv_slab, cell_start,
+                               mask, lo, hi)
             i = entries[k]
             found = 0
             for t in range(m):
@@ -240,14 +282,16 @@ class SpatialHash:
                self.bucket, self.sx, self.sy, self.sz)
         self.n = n
 
-    def query_pairs(self, radius):
+    def query_pairs(self, radius, per_point=False):
         """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius`` (<= cell size), as a
-        sorted (M, 2) array. Allocates: for tests and tools, not for the step."""
+        sorted (M, 2) array, found with ``cell_runs`` (or ``point_runs``). Allocates: for
+        tests and tools, not for the step."""
         if radius > self.cell_size:
             raise ValueError('radius must not exceed the cell size')
         n = self.n
         args = (n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
-                self.inv_slab, self.slabs, self.mask, float(radius), self.lo, self.hi)
+                self.inv_slab, 0 if per_point else self.slabs, self.mask, float(radius),
+                self.lo, self.hi)
         counts = np.zeros(n, dtype=np.int64)
         _neighbour_counts(*args, counts, np.zeros(0, dtype=np.int64))
         start = np.concatenate(([0], np.cumsum(counts)))
