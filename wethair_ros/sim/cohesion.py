@@ -1,5 +1,4 @@
-"""Cohesion between wet strands (eqs. 1-2), the minimum distance between strands, and water
-exchange between touching strands.
+"""Cohesion between wet strands (eqs. 1-2), minimum strand distance, water exchange.
 
 Eq. 1, between particles i, j of *different* strands::
 
@@ -11,16 +10,21 @@ sums its own pair terms, computed with bitwise-identical operands from both side
 forces cancel to round-off.
 
 * ``rho``: eq. 3's raw density is dominated by the particle's own strand (5.25 m for a straight
-  strand at alpha = 4), so eq. 1 uses ``density.DensityPass.rho_cohesion = density / g``, eq.
-  3 divided by the own-strand kernel sum of the rest shape: a lone strand at rest has ``rho =
-  m`` (kg), two strands side by side about ``2 m``, a clump more.
+  strand at alpha = 4), so eq. 1 uses ``density.DensityPass.rho_cohesion = density / g``: eq.
+  3 divided by the dimensionless kernel sum ``g`` of the groom at rest. Every particle starts
+  at ``rho = m`` (kg) and ``rho`` grows in proportion as hair gathers beyond its rest spacing
+  (clumps pull harder). The alternative ``reference='isolated'`` (own strand only: ``rho = m``
+  for a lone strand) makes a dense scalp start at ``rho ~ 20 m``, i.e. ~400x the cohesion of
+  two strands (see ``density``).
 * ``S_mean``: ``pair`` (default, Lin 2014): the mean of S_i and S_j, so a dry pair feels
   nothing and cohesion appears where the water is; ``global``: the mean saturation of all
   particles (the paper's wording, "the mean saturation of hair particles").
 * ``U_atten``: the paper's damping coefficient for hair under water; here the overall scale,
-  in N m^3 / kg^2 (with ``rho`` in kg and ``C`` in 1/m^3 the force is in N). The default 1.0
-  gives two soaked strands 6 mm apart (m = 1e-4 kg, R = 2 mm, h = 16 mm) about 5 m/s^2 of
-  pull toward each other, half of gravity (see ``test_cohesion``).
+  in N m^3 / kg^2 (with ``rho`` in kg and ``C`` in 1/m^3 the force is in N). ``U_ATTEN = 2``
+  gives two soaked strands 6 mm apart (R = 2 mm, h = 16 mm, delta = 0.08, 32 particles over
+  0.25 m) a pull toward each other of 2.7 m/s^2 at m = 1e-4 kg and 5.4 m/s^2 at the soaked
+  mass 2e-4 kg (``wetness.mass_gain = 1``): comparable to gravity. On the 1000-strand scalp at
+  rest the median pull is a few m/s^2 too (``rho`` is normalised at rest).
 
 Eq. 2's kernel ``C(r)``, ``R = r_a + r_b``; ``u = q / h``, ``a(u) = (1 - u)^3 u^3`` and the
 printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
@@ -42,19 +46,20 @@ printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
   which is exactly where the minimum distance holds particles, so the force flickers between
   0 and its maximum. Available, not recommended.
 
-The minimum distance (``StrandSeparation``): no reading repels at short range, so particles of
-different strands closer than ``R`` are pushed apart on the predicted positions, before the
-follow-the-leader pass. Jacobi iterations with averaging: each particle moves by the mean of
-its pair corrections, a pair's correction split by inverse mass (roots have none), so a pair
-alone is resolved in one iteration and the pair's mass centre stays put.
+The minimum distance (``StrandSeparation.run``, the brief's ``separate_strands``): no
+reading repels at short range, so particles of different strands closer than ``R`` are pushed
+apart on the predicted positions, before the follow-the-leader pass. Jacobi iterations with
+averaging: each particle moves by the mean of its pair corrections, a pair's correction split
+by inverse mass (roots have none), so a pair alone is resolved in one iteration and the pair's
+mass centre stays put.
 
-Water exchange (``WaterExchange``): touching particles of different strands (closer than
-``contact * R``) swap water, ``q_ij = k_ij c_ij (S_j - S_i)`` with ``c_ij = C_i C_j / (C_i +
-C_j)`` (``C`` the water capacities: what moves ``k_ij = 1`` of the way to a common
-saturation). ``k_ij = min(1 - exp(-rate dt), 1 / max(n_i, n_j))`` with ``n`` the contact
-counts: an isolated pair relaxes as ``exp(-rate t)`` whatever ``dt``; the cap keeps every new
-``S_i`` a convex combination of old saturations, so ``S`` stays in [0, 1] for any rate. What
-i loses j gains, exactly: total water is conserved to round-off.
+Water exchange (``WaterExchange.run``, the brief's ``exchange_across_strands``): touching
+particles of different strands (closer than ``contact * R``) swap water, ``q_ij = k_ij c_ij
+(S_j - S_i)`` with ``c_ij = C_i C_j / (C_i + C_j)`` (``C`` the water capacities: what moves
+``k_ij = 1`` of the way to a common saturation). ``k_ij = min(1 - exp(-rate dt), 1 / max(n_i,
+n_j))`` with ``n`` the contact counts: an isolated pair relaxes as ``exp(-rate t)`` whatever
+``dt``; the cap keeps every new ``S_i`` a convex combination of old saturations, so ``S`` stays
+in [0, 1] for any rate. What i loses j gains, exactly: total water is conserved to round-off.
 """
 
 import math
@@ -62,7 +67,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (SpatialHash, chunk_range, gather_runs, gather_sorted, grid_cell)
+from .neighbours import (FASTMATH, SpatialHash, cell_runs, chunk_range, gather_sorted,
+                         grid_cell, point_runs)
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -70,53 +76,63 @@ KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
 S_MEAN = ('pair', 'global')
 # Zero of Akinci's kernel in units of h: 2 (1-u)^3 u^3 = 1/64, i.e. (1-u) u = 2^(-7/3).
 Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
-SLABS = 4                 # z slabs per cell of the cohesion grid (see neighbours)
+SLABS = 1                 # z slabs per cell of the cohesion grid (see neighbours)
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
+SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
+U_ATTEN = 2.0             # default U_atten (see the module docstring)
+POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
+DELTA = 0.08              # the paper's adhesion coefficient
 
 
 # --- eq. 2 --------------------------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _cube_bump(u):
     """``(1 - u)^3 u^3``."""
     t = (1.0 - u) * u
     return t * t * t
 
 
-@njit(cache=True)
-def _akinci(q, h):
-    """Akinci 2013's cohesion kernel with the paper's normalisation ``32 / h^9``."""
-    u = q / h
+@njit(cache=True, inline='always')
+def _akinci(u, norm):
+    """Akinci 2013's cohesion kernel at ``u = q / h``, times ``norm = 32 / h^3``.
+
+    That is the paper's ``32 / h^9`` after taking ``h^6`` out of the polynomial (no pi).
+    """
     if u <= 0.0 or u >= 1.0:
         return 0.0
     a = _cube_bump(u)
     if u <= 0.5:
         a = 2.0 * a - 1.0 / 64.0
-    return 32.0 / (h * h * h) * a
+    return norm * a
+
+
+@njit(cache=True, inline='always')
+def _kernel(code, r, big_r, h, inv_h, norm):
+    """``kernel_c`` with ``1 / h`` and ``32 / h^3`` precomputed."""
+    if not r > big_r:
+        return 0.0                            # overlapping hairs: no adhesion
+    if code == SHIFTED:
+        return max(_akinci((r - big_r) * inv_h + Q0, norm), 0.0)
+    if code == LITERAL:
+        if r > h:
+            return 0.0
+        return norm * _cube_bump((r + 0.5 * h - big_r) * big_r * inv_h * inv_h)
+    if code == REMAPPED:
+        if r > h:
+            return 0.0
+        return max(_akinci(Q0 + (r - big_r) * (1.0 - Q0) / (h - big_r), norm), 0.0)
+    if code == SHIFTED_PEAK:
+        u = (r - big_r) * inv_h + 0.5
+        return norm * _cube_bump(u) if u < 1.0 else 0.0
+    if r > h:                                 # REMAPPED_PEAK
+        return 0.0
+    return norm * _cube_bump(0.5 + 0.5 * (r - big_r) / (h - big_r))
 
 
 @njit(cache=True)
 def kernel_c(code, r, big_r, h):
     """Eq. 2's ``C(r)`` in the reading ``code`` (see the module docstring), >= 0."""
-    if not r > big_r:
-        return 0.0                            # overlapping hairs: no adhesion
-    if code == LITERAL:
-        if r > h:
-            return 0.0
-        q = (r + 0.5 * h - big_r) * big_r / h
-        return 32.0 / (h * h * h) * _cube_bump(q / h)
-    if code == SHIFTED:
-        return max(_akinci(r - big_r + Q0 * h, h), 0.0)
-    if code == REMAPPED:
-        if r > h:
-            return 0.0
-        return max(_akinci(Q0 * h + (r - big_r) * (1.0 - Q0) * h / (h - big_r), h), 0.0)
-    if code == SHIFTED_PEAK:
-        q = r - big_r + 0.5 * h
-        return 32.0 / (h * h * h) * _cube_bump(q / h) if q < h else 0.0
-    if r > h:                                 # REMAPPED_PEAK
-        return 0.0
-    q = 0.5 * h + (r - big_r) * 0.5 * h / (h - big_r)
-    return 32.0 / (h * h * h) * _cube_bump(q / h)
+    return _kernel(code, r, big_r, h, 1.0 / h, 32.0 / (h * h * h))
 
 
 def kernel_support(code, big_r, h):
@@ -129,8 +145,11 @@ def kernel_support(code, big_r, h):
 
 
 def cohesion_kernel(r, big_r, h, reading='shifted'):
-    """Eq. 2 in NumPy for arrays ``r`` (and ``big_r``); ``reading`` is one of ``KERNELS`` or
-    ``'akinci'`` (Akinci 2013 itself, with its ``1/pi`` and repulsive core, for plots)."""
+    """Eq. 2 in NumPy for arrays ``r`` (and ``big_r``).
+
+    ``reading`` is one of ``KERNELS`` or ``'akinci'`` (Akinci 2013 itself, with its ``1/pi``
+    and repulsive core, for plots).
+    """
     r = np.asarray(r, dtype=np.float64)
     big_r = np.broadcast_to(np.asarray(big_r, dtype=np.float64), r.shape)
 
@@ -164,13 +183,78 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 
 
 # --- eq. 1 --------------------------------------------------------------------------------
-@njit(cache=True, parallel=True)
+@njit(cache=True, fastmath=FASTMATH, error_model='numpy')
+def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, inv_h,
+                    norm, scale, s_global):
+    """Eq. 1 with the ``shifted`` kernel over the candidate runs of sorted particle ``k``.
+
+    Branch-free so that it vectorises (every candidate is evaluated, a mask selects). Not
+    inlined at the numba level: that would drop the fast-math flags and the vectorisation.
+    """
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    for t in range(runs):
+        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+            dx = sx[k] - sx[kk]
+            dy = sy[k] - sy[kk]
+            dz = sz[k] - sz[kk]
+            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            big_r = s_radius[k] + s_radius[kk]
+            u = (r - big_r) * inv_h + Q0
+            b = (1.0 - u) * u
+            a = b * b * b
+            a = 2.0 * a - 1.0 / 64.0 if u <= 0.5 else a
+            s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
+            pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != s_strand[k])
+            f = -scale * s * (s_rho[k] * s_rho[kk]) * (norm * a) / r if pull else 0.0
+            fx += f * dx
+            fy += f * dy
+            fz += f * dz
+    return fx, fy, fz
+
+
+@njit(cache=True, error_model='numpy')
+def _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, code, h,
+                 support2, scale, s_global):
+    """Eq. 1 in any reading over the candidate runs of sorted particle ``k`` (scalar)."""
+    inv_h = 1.0 / h
+    norm = 32.0 * inv_h * inv_h * inv_h
+    fx = 0.0
+    fy = 0.0
+    fz = 0.0
+    for t in range(runs):
+        for kk in range(lo[t], hi[t]):
+            dx = sx[k] - sx[kk]
+            dy = sy[k] - sy[kk]
+            dz = sz[k] - sz[kk]
+            r2 = dx * dx + dy * dy + dz * dz
+            if not r2 <= support2 or s_strand[kk] == s_strand[k]:
+                continue                          # too far, or own strand: no cohesion
+            s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
+            r = math.sqrt(r2)
+            cr = _kernel(code, r, s_radius[k] + s_radius[kk], h, inv_h, norm)
+            f = -scale * s * (s_rho[k] * s_rho[kk]) * cr / r
+            fx += f * dx
+            fy += f * dy
+            fz += f * dz
+    return fx, fy, fz
+
+
+@njit(cache=True, parallel=True, error_model='numpy')
 def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
-                    lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, scale,
-                    s_global, force):
+                    lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, support,
+                    scale, s_global, force):
     """Eq. 1 summed per particle over particles of other strands: ``force[i] = sum_j F_ij``.
-    Sorted-order inputs ``s_*``; ``scale = delta * U_atten``; ``s_global < 0`` selects the pair
-    mean of the saturations, else it is ``S_mean``."""
+
+    Sorted-order inputs ``s_*``; ``support`` bounds the kernel's support for every pair (<=
+    the cell size); ``scale = delta * U_atten``; ``s_global < 0`` selects the pair mean of the
+    saturations, else it is ``S_mean``. A dry pair (``S_mean = 0``) gives exactly 0.
+    Parallel over particles, each writing only its own row of ``force``.
+    """
+    inv_h = 1.0 / h
+    norm = 32.0 * inv_h * inv_h * inv_h
+    support2 = support * support
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
@@ -179,43 +263,24 @@ def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slab
         runs = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            xi = sx[k]
-            yi = sy[k]
-            zi = sz[k]
-            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
+            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
             if k == k0 or cell != last:
-                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
                 last = cell
-            si = s_strand[k]
-            fx = 0.0
-            fy = 0.0
-            fz = 0.0
-            for t in range(runs):
-                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-                    if s_strand[kk] == si:
-                        continue                      # own strand: no cohesion
-                    s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
-                    if s == 0.0:
-                        continue                      # dry pair
-                    dx = xi - sx[kk]
-                    dy = yi - sy[kk]
-                    dz = zi - sz[kk]
-                    r = math.sqrt(dx * dx + dy * dy + dz * dz)
-                    cr = kernel_c(code, r, s_radius[k] + s_radius[kk], h)
-                    if cr == 0.0:
-                        continue
-                    f = -scale * s * (s_rho[k] * s_rho[kk]) * cr / r
-                    fx += f * dx
-                    fy += f * dy
-                    fz += f * dz
+            if code == SHIFTED:
+                fx, fy, fz = _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
+                                             s_sat, s_rho, inv_h, norm, scale, s_global)
+            else:
+                fx, fy, fz = _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
+                                          s_sat, s_rho, code, h, support2, scale, s_global)
             i = entries[k]
             force[i, 0] = fx
             force[i, 1] = fy
             force[i, 2] = fz
 
 
-def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=0.08,
-                       u_atten=1.0, s_mean='pair'):
+def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=DELTA,
+                       u_atten=U_ATTEN, s_mean='pair'):
     """Eq. 1 by brute force O(N^2) in NumPy: the (N, 3) total cohesion force per particle."""
     d = x[:, None, :] - x[None, :, :]
     r = np.sqrt((d ** 2).sum(axis=2))
@@ -233,7 +298,7 @@ def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted',
 class CohesionPass:
     """Eq. 1 every step, into ``state.force`` (overwritten) or a given (N, 3) array."""
 
-    def __init__(self, state, h=0.016, kernel='shifted', delta=0.08, u_atten=1.0,
+    def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair'):
         n = state.n
         self.grid = SpatialHash(n, 1.0, slabs=SLABS)
@@ -261,8 +326,10 @@ class CohesionPass:
         self.grid.set_cell_size(self.support)
 
     def run(self, state, rho, out=None):
-        """Write eq. 1's total force on every particle into ``out`` (default ``state.force``);
-        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``)."""
+        """Write eq. 1's total force on every particle into ``out`` (default ``state.force``).
+
+        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``).
+        """
         out = state.force if out is None else out
         n = state.n
         s_global = float(state.saturation[:n].mean()) if self.s_mean == 'global' else -1.0
@@ -278,37 +345,36 @@ class CohesionPass:
         gather_sorted(g.entries, n, rho, self.s_rho)
         cohesion_forces(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
                         g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
-                        self.s_rho, self.code, self.h, scale, s_global, out)
+                        self.s_rho, self.code, self.h, self.support, scale, s_global, out)
 
 
 # --- minimum distance between strands -------------------------------------------------------
 @njit(cache=True, parallel=True)
-def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
-                    lo_runs, hi_runs, s_strand, s_radius, s_w, delta, contacts):
-    """One Jacobi iteration: ``delta[i]`` = mean over the other-strand particles j closer than
-    ``R_ij`` of ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r``; ``contacts[i]`` counts
-    them."""
+def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
+                    hi_runs, reach, s_strand, s_radius, s_w, delta, contacts):
+    """One Jacobi iteration of the minimum distance: corrections ``delta`` (N, 3).
+
+    ``delta[i]`` is the mean over the other-strand particles j closer than ``R_ij`` (<=
+    ``reach``) of ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r``; ``contacts[i]``
+    counts those deeper than ``SLOP * R_ij`` (round-off aside).
+    """
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
         lo = lo_runs[c]
         hi = hi_runs[c]
-        runs = 0
-        last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
             xi = sx[k]
             yi = sy[k]
             zi = sz[k]
-            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
-            if k == k0 or cell != last:
-                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
-                last = cell
+            runs = point_runs(xi, yi, zi, reach, inv_cell, inv_slab, cell_start, mask, lo, hi)
             i = entries[k]
             si = s_strand[k]
             ddx = 0.0
             ddy = 0.0
             ddz = 0.0
             count = 0
+            deep = 0
             for t in range(runs):
                 for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
                     if s_strand[kk] == si:
@@ -335,6 +401,7 @@ def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slab
                     ddy += scale * dy
                     ddz += scale * dz
                     count += 1
+                    deep += r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
             if count > 0:
                 ddx /= count
                 ddy /= count
@@ -342,20 +409,20 @@ def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slab
             delta[i, 0] = ddx
             delta[i, 1] = ddy
             delta[i, 2] = ddz
-            contacts[i] = count
+            contacts[i] = deep
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _apply_delta(p, delta, n):
-    for i in prange(n):
+    for i in range(n):
         p[i, 0] += delta[i, 0]
         p[i, 1] += delta[i, 1]
         p[i, 2] += delta[i, 2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _inverse_mass(mass, is_root, n, w):
-    for i in prange(n):
+    for i in range(n):
         w[i] = 0.0 if is_root[i] else 1.0 / mass[i]
 
 
@@ -385,13 +452,16 @@ def separate_strands_reference(p, strand, radius, inv_mass, iterations):
 
 
 class StrandSeparation:
-    """Keep particles of different strands at least ``R = r_a + r_b`` apart (predicted
-    positions, before follow-the-leader)."""
+    """Keep particles of different strands at least ``R = r_a + r_b`` apart.
+
+    Applied to the predicted positions, before follow-the-leader.
+    """
 
     def __init__(self, state, iterations=4):
         n = state.n
         self.iterations = int(iterations)
-        self.grid = SpatialHash(n, 2.0 * float(state.radius.max()))
+        self.reach = 2.0 * float(state.radius.max())     # the largest R
+        self.grid = SpatialHash(n, POINT_CELL * self.reach)
         self.inv_mass = np.zeros(n)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
@@ -400,8 +470,11 @@ class StrandSeparation:
         self.contacts = np.zeros(n, dtype=np.int32)
 
     def run(self, p, state, iterations=None):
-        """Project ``p`` (N, 3) in place; return the number of particles that were still
-        closer than R to another strand in the last iteration."""
+        """Project ``p`` (N, 3) in place; return how many particles still overlap.
+
+        The count is of particles closer than ``(1 - SLOP) R`` to another strand at the start
+        of the last iteration (0: converged, the iterations stopped early).
+        """
         n = state.n
         g = self.grid
         _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
@@ -412,7 +485,7 @@ class StrandSeparation:
             gather_sorted(g.entries, n, state.radius, self.s_radius)
             gather_sorted(g.entries, n, self.inv_mass, self.s_w)
             separation_step(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell,
-                            g.inv_slab, g.slabs, g.mask, g.lo, g.hi, self.s_strand,
+                            g.inv_slab, g.mask, g.lo, g.hi, self.reach, self.s_strand,
                             self.s_radius, self.s_w, self.delta, self.contacts)
             moved = int(np.count_nonzero(self.contacts[:n]))
             if moved == 0:
@@ -423,37 +496,38 @@ class StrandSeparation:
 
 # --- water exchange across strands ----------------------------------------------------------
 @njit(cache=True, parallel=True)
-def contact_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
-                   lo_runs, hi_runs, s_strand, s_radius, contact, counts):
-    """``counts[k]`` (sorted order): particles of other strands closer than
-    ``contact * R``."""
+def contact_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
+                   hi_runs, reach, s_strand, s_radius, contact, counts):
+    """``counts[k]`` (sorted order): particles of other strands closer than ``contact * R``."""
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
         lo = lo_runs[c]
         hi = hi_runs[c]
         for k in range(k0, k1):
-            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-            runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+            runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start, mask,
+                              lo, hi)
             found = 0
             for t in range(runs):
                 for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
                     dx = sx[k] - sx[kk]
                     dy = sy[k] - sy[kk]
                     dz = sz[k] - sz[kk]
-                    reach = contact * (s_radius[k] + s_radius[kk])
+                    touch = contact * (s_radius[k] + s_radius[kk])
                     if (s_strand[kk] != s_strand[k]
-                            and dx * dx + dy * dy + dz * dz < reach * reach):
+                            and dx * dx + dy * dy + dz * dz < touch * touch):
                         found += 1
             counts[k] = found
 
 
 @njit(cache=True, parallel=True)
-def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
-                  lo_runs, hi_runs, s_strand, s_radius, s_sat, s_cap, counts, contact, k_rate,
+def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
+                  hi_runs, reach, s_strand, s_radius, s_sat, s_cap, counts, contact, k_rate,
                   water_in):
-    """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over touching particles of other
-    strands (kg); pair terms are exact negatives of each other."""
+    """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over touching particles of other strands.
+
+    In kg; the pair terms of i and j are exact negatives of each other.
+    """
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
@@ -462,8 +536,8 @@ def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
         for k in range(k0, k1):
             q = 0.0
             if counts[k] > 0:
-                cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start,
+                                  mask, lo, hi)
                 for t in range(runs):
                     for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
                         if s_strand[kk] == s_strand[k]:
@@ -471,8 +545,8 @@ def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
                         dx = sx[k] - sx[kk]
                         dy = sy[k] - sy[kk]
                         dz = sz[k] - sz[kk]
-                        reach = contact * (s_radius[k] + s_radius[kk])
-                        if not dx * dx + dy * dy + dz * dz < reach * reach:
+                        touch = contact * (s_radius[k] + s_radius[kk])
+                        if not dx * dx + dy * dy + dz * dz < touch * touch:
                             continue
                         cap_sum = s_cap[k] + s_cap[kk]
                         if cap_sum <= 0.0:
@@ -482,9 +556,9 @@ def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
             water_in[entries[k]] = q
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def _apply_water(saturation, water_capacity, water_in, n):
-    for i in prange(n):
+    for i in range(n):
         if water_capacity[i] > 0.0:
             s = saturation[i] + water_in[i] / water_capacity[i]
             saturation[i] = min(max(s, 0.0), 1.0)   # round-off only: S_new is convex
@@ -512,13 +586,16 @@ def exchange_across_strands_reference(x, saturation, water_capacity, strand, rad
 
 
 class WaterExchange:
-    """Saturation diffusion between touching particles of different strands
-    (``wetness.diffusion_across``), water-conserving."""
+    """Saturation diffusion between touching particles of different strands, conserving water.
+
+    The rate is ``wetness.diffusion_across``.
+    """
 
     def __init__(self, state, contact=CONTACT):
         n = state.n
         self.contact = float(contact)
-        self.grid = SpatialHash(n, 2.0 * self.contact * float(state.radius.max()))
+        self.reach = 2.0 * self.contact * float(state.radius.max())
+        self.grid = SpatialHash(n, POINT_CELL * self.reach)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
         self.s_sat = np.zeros(n)
@@ -527,10 +604,12 @@ class WaterExchange:
         self.water_in = np.zeros(n)
 
     def run(self, state, dt, rate, water_capacity=None):
-        """Exchange water for ``dt`` seconds at ``rate`` (1/s), updating
-        ``state.saturation``. ``water_capacity`` (N,) is the water a particle holds at S = 1
-        (default: ``state.mass_dry``; pass ``SaturationPass.water_capacity`` to share its
-        water balance)."""
+        """Exchange water for ``dt`` seconds at ``rate`` (1/s), updating ``state.saturation``.
+
+        ``water_capacity`` (N,) is the water a particle holds at S = 1 (default:
+        ``state.mass_dry``; pass ``SaturationPass.water_capacity`` to share its water
+        balance).
+        """
         if not rate > 0.0:
             return
         n = state.n
@@ -541,8 +620,8 @@ class WaterExchange:
         gather_sorted(g.entries, n, state.radius, self.s_radius)
         gather_sorted(g.entries, n, state.saturation, self.s_sat)
         gather_sorted(g.entries, n, cap, self.s_cap)
-        args = (n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab, g.slabs,
-                g.mask, g.lo, g.hi, self.s_strand, self.s_radius)
+        args = (n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab, g.mask,
+                g.lo, g.hi, self.reach, self.s_strand, self.s_radius)
         contact_counts(*args, self.contact, self.counts)
         exchange_flux(*args, self.s_sat, self.s_cap, self.counts, self.contact,
                       1.0 - math.exp(-rate * dt), self.water_in)

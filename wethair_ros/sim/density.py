@@ -12,28 +12,39 @@ Two fields are filled in one pass:
 * ``density_other``: the same sum over particles of *other* strands only (no self term), the
   part that measures how much hair is around (METHOD.md §2; used by the refinement test).
 
-And, for eq. 1, ``rho_cohesion = density / g`` where ``g_i`` is the kernel sum of particle
-``i``'s own strand in its rest shape (``isolated_kernel_sum``, 5.25 on a straight strand, less
-at roots and tips). So a particle of a lone strand at rest has ``rho_cohesion = m_i`` (a mass,
-in kg, as eq. 3's density is), and it grows with the hair gathered around it: two strands side
-by side give about twice that, a clump proportionally more.
+And, for eq. 1, ``rho_cohesion = density / g``: eq. 3 divided by a dimensionless kernel sum
+``g_i = sum_j W(rest_j - rest_i, h)`` of the rest shape, so ``rho_cohesion`` is a mass (kg, as
+eq. 3's density is) equal to ``m_i`` in the reference configuration and growing in proportion
+as hair gathers around the particle. ``reference`` picks the configuration:
+
+* ``rest`` (default): the whole groom at rest, all strands. Every particle starts at ``rho =
+  m`` whatever the groom, so eq. 1 has the same strength on a dense scalp as on two strands,
+  and clumping (hair gathered beyond its rest spacing) strengthens it.
+* ``isolated``: the particle's own strand alone (5.25 on a straight strand at alpha = 4, less
+  at roots and tips): ``rho = m`` for a lone strand, ``2 m`` for two strands side by side,
+  about 20 m on the 1000-strand scalp at rest. Eq. 1 goes with ``rho^2``, so cohesion on a
+  dense groom is some 400 times that of two strands (mean pull ~1000 m/s^2 on the scalp at
+  ``u_atten = 1``), which is why it is not the default.
 """
 
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (FASTMATH, SpatialHash, chunk_range, gather_runs, gather_sorted,
+from .neighbours import (FASTMATH, SpatialHash, cell_runs, chunk_range, gather_sorted,
                          grid_cell)
 
 SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 27 cubes
+REFERENCES = ('rest', 'isolated')
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, h,
                    sorted_mass, sorted_strand, lo_runs, hi_runs, density, density_other):
-    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``); mass and
-    strand are given in the grid's sorted order. Each particle writes only its own entries of
-    ``density`` and ``density_other``."""
+    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``).
+
+    Mass and strand are given in the grid's sorted order. Parallel over particles, each
+    writing only its own entries of ``density`` and ``density_other`` (no races).
+    """
     inv_h2 = 1.0 / (h * h)
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
@@ -48,7 +59,7 @@ def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs
             zi = sz[k]
             cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
             if k == k0 or cell != last:   # sorted order: runs of particles share a cell
-                runs = gather_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
                 last = cell
             si = sorted_strand[k]
             rho = 0.0
@@ -82,8 +93,11 @@ def density_reference(x, mass, strand, h):
 
 
 def isolated_kernel_sum(rest, strand_offset, strand_count, h):
-    """``g_i = sum_j W(rest_j - rest_i, h)`` over particle ``i``'s own strand in its rest shape
-    (self term 1 included): eq. 3 of a lone strand at rest, per unit mass."""
+    """Eq. 3 of each lone strand at rest, per unit mass.
+
+    ``g_i = sum_j W(rest_j - rest_i, h)`` over particle ``i``'s own strand in its rest shape,
+    the self term 1 included.
+    """
     g = np.zeros(rest.shape[0])
     for o, c in zip(strand_offset, strand_count):
         p = rest[o:o + c]
@@ -93,35 +107,53 @@ def isolated_kernel_sum(rest, strand_offset, strand_count, h):
 
 
 class DensityPass:
-    """Eq. 3 every step: fills ``state.density``, ``state.density_other`` and
-    ``rho_cohesion`` (the density eq. 1 uses, see the module docstring)."""
+    """Eq. 3 every step.
 
-    def __init__(self, state, h):
+    Fills ``state.density``, ``state.density_other`` and ``rho_cohesion`` (the density eq. 1
+    uses, see the module docstring). All buffers are allocated here, none in ``run``.
+    """
+
+    def __init__(self, state, h, reference='rest'):
+        if reference not in REFERENCES:
+            raise ValueError(f'reference must be one of {REFERENCES}')
+        self.reference = reference
         self.grid = SpatialHash(state.n, h, slabs=SLABS)
         self.rho_cohesion = np.zeros(state.n)
         self.sorted_mass = np.zeros(state.n)
         self.sorted_strand = np.zeros(state.n, dtype=np.int32)
+        self.kernel_sum = np.zeros(state.n)     # g: rest-shape kernel sum, dimensionless
         self.set_support(state, h)
 
     def set_support(self, state, h):
         """Change the support ``h = alpha * d0`` (recomputes the rest-shape normalisation)."""
         self.h = float(h)
         self.grid.set_cell_size(self.h)     # the cell equals the support
-        self.isolated = isolated_kernel_sum(state.rest_local, state.strand_offset,
-                                            state.strand_count, self.h)
+        if self.reference == 'isolated':
+            self.kernel_sum[:] = isolated_kernel_sum(state.rest_local, state.strand_offset,
+                                                     state.strand_count, self.h)
+        else:
+            self.grid.build(state.rest_local, state.n)
+            self._evaluate(state.n, np.ones(state.n), state.strand, self.grid,
+                           self.kernel_sum, np.zeros(state.n))
+
+    def _evaluate(self, n, mass, strand, grid, density, density_other):
+        gather_sorted(grid.entries, n, mass, self.sorted_mass)
+        gather_sorted(grid.entries, n, strand, self.sorted_strand)
+        density_kernel(n, grid.cell_start, grid.entries, grid.sx, grid.sy, grid.sz,
+                       grid.inv_cell, grid.inv_slab, grid.slabs, grid.mask, self.h,
+                       self.sorted_mass, self.sorted_strand, grid.lo, grid.hi, density,
+                       density_other)
 
     def run(self, state, grid=None):
-        """Build the grid on ``state.x`` (unless a grid built on it with a cell size >= h is
-        given) and evaluate eq. 3."""
+        """Build the grid on ``state.x`` and evaluate eq. 3.
+
+        A ``grid`` already built on ``state.x`` with a cell size >= h may be passed instead.
+        """
         if grid is None:
             grid = self.grid
             grid.build(state.x, state.n)
         elif grid.cell_size < self.h:
             raise ValueError('grid cells must be at least the density support')
-        gather_sorted(grid.entries, state.n, state.mass, self.sorted_mass)
-        gather_sorted(grid.entries, state.n, state.strand, self.sorted_strand)
-        density_kernel(state.n, grid.cell_start, grid.entries, grid.sx, grid.sy, grid.sz,
-                       grid.inv_cell, grid.inv_slab, grid.slabs, grid.mask, self.h,
-                       self.sorted_mass, self.sorted_strand, grid.lo, grid.hi, state.density,
+        self._evaluate(state.n, state.mass, state.strand, grid, state.density,
                        state.density_other)
-        np.divide(state.density, self.isolated, out=self.rho_cohesion)
+        np.divide(state.density, self.kernel_sum, out=self.rho_cohesion)

@@ -56,8 +56,11 @@ def next_power_of_two(n):
 
 @njit(cache=True)
 def cell_coord(v, inv_size):
-    """Integer cell coordinate of the scalar coordinate ``v``; far or infinite values are
-    clamped to +-CELL_LIMIT (NaN to +CELL_LIMIT) instead of overflowing."""
+    """Integer cell coordinate of the scalar coordinate ``v``.
+
+    Far or infinite values are clamped to +-CELL_LIMIT (NaN to +CELL_LIMIT) instead of
+    overflowing.
+    """
     c = np.floor(v * inv_size)
     if c >= -CELL_LIMIT:
         return np.int64(min(c, CELL_LIMIT))
@@ -78,9 +81,13 @@ def hash_cell(cx, cy, cz, mask):
     return (cx * PRIME_X + cy * PRIME_Y + cz) & mask
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _add_run(b0, length, cell_start, mask, lo, hi, m):
-    """Append the entries of buckets ``b0 .. b0 + length - 1`` (mod T) as runs."""
+    """Append the entries of buckets ``b0 .. b0 + length - 1`` (mod T) as runs.
+
+    Empty runs are dropped branch-free: whether a column is empty is unpredictable, and
+    mispredicted branches made this 15x slower.
+    """
     table = mask + 1
     if length >= table:                       # the whole table (tiny tables only)
         lo[m] = 0
@@ -88,31 +95,28 @@ def _add_run(b0, length, cell_start, mask, lo, hi, m):
         return m + 1
     end = b0 + length
     if end <= table:
-        if cell_start[end] > cell_start[b0]:
-            lo[m] = cell_start[b0]
-            hi[m] = cell_start[end]
-            m += 1
-        return m
-    if cell_start[table] > cell_start[b0]:    # wraps around the end of the table
         lo[m] = cell_start[b0]
-        hi[m] = cell_start[table]
-        m += 1
-    if cell_start[end - table] > 0:
-        lo[m] = 0
-        hi[m] = cell_start[end - table]
-        m += 1
-    return m
+        hi[m] = cell_start[end]
+        return m + (hi[m] > lo[m])
+    lo[m] = cell_start[b0]                    # wraps around the end of the table
+    hi[m] = cell_start[table]
+    m += hi[m] > lo[m]
+    lo[m] = 0
+    hi[m] = cell_start[end - table]
+    return m + (hi[m] > 0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def _merge_runs(lo, hi, m):
-    """Make runs disjoint: with no overlap (the rule) leave them; else sort by start and join
-    overlapping ones, so no bucket is visited twice. Return the number of runs."""
+    """Make runs disjoint, so that no bucket is visited twice; return their number.
+
+    With no overlap (the rule) the runs stay as they are; else they are sorted by start and
+    overlapping ones are joined.
+    """
     overlap = False
     for a in range(m):
         for b in range(a + 1, m):
-            if lo[a] < hi[b] and lo[b] < hi[a]:
-                overlap = True
+            overlap |= (lo[a] < hi[b]) & (lo[b] < hi[a])
     if not overlap:
         return m
     for a in range(1, m):                     # insertion sort by start (m <= MAX_RUNS)
@@ -136,11 +140,13 @@ def _merge_runs(lo, hi, m):
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
-    """Entry runs ``[lo[t], hi[t])`` holding every particle of the cells ``x0..x1`` x ``y0..y1``
-    (columns, at most 3 x 3) x ``z0..z1`` (slabs): one run per column (two where it wraps
-    around the table), disjoint. Return how many."""
+    """Entry runs ``[lo[t], hi[t])`` holding every particle of a box of cells; return how many.
+
+    The box is columns ``x0..x1`` x ``y0..y1`` (at most 3 x 3) and slabs ``z0..z1``: one run
+    per column (two where it wraps around the table), disjoint.
+    """
     m = 0
     for cx in range(x0, x1 + 1):
         for cy in range(y0, y1 + 1):
@@ -149,20 +155,24 @@ def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
     return _merge_runs(lo, hi, m)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
-    """Runs holding every particle within ``cell_size`` of any point of cell ``(cx, cy,
-    cz)``: the 3 x 3 columns around it, slabs ``cz - slabs .. cz + slabs`` (27 cubes for
-    ``slabs = 1``). Depends on the cell only: compute once per run of particles."""
+    """Runs holding every particle within ``cell_size`` of any point of cell ``(cx, cy, cz)``.
+
+    The 3 x 3 columns around it, slabs ``cz - slabs .. cz + slabs`` (27 cubes for ``slabs =
+    1``). Depends on the cell only: compute once per run of particles in the same cell.
+    """
     return box_runs(cx - 1, cx + 1, cy - 1, cy + 1, cz - slabs, cz + slabs, cell_start, mask,
                     lo, hi)
 
 
-@njit(cache=True)
+@njit(cache=True, inline='always')
 def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
-    """Runs holding every particle within ``radius`` (<= cell size) of the point: the cells
-    the box ``[p - radius, p + radius]`` touches (2 x 2 columns when ``radius`` is at most
-    half the cell)."""
+    """Runs holding every particle within ``radius`` (<= cell size) of the point.
+
+    The cells the box ``[p - radius, p + radius]`` touches: 2 x 2 columns when ``radius`` is
+    at most half the cell.
+    """
     return box_runs(cell_coord(x - radius, inv_cell), cell_coord(x + radius, inv_cell),
                     cell_coord(y - radius, inv_cell), cell_coord(y + radius, inv_cell),
                     cell_coord(z - radius, inv_slab), cell_coord(z + radius, inv_slab),
@@ -199,19 +209,21 @@ def _build(x, n, inv_cell, inv_slab, mask, cell_start, entries, bucket, sx, sy, 
         sz[k] = x[i, 2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True)
 def gather_sorted(entries, n, values, out):
     """``out[k] = values[entries[k]]``: a per-particle field in the grid's sorted order."""
-    for k in prange(n):
+    for k in range(n):
         out[k] = values[entries[k]]
 
 
 @njit(cache=True, parallel=True)
 def _neighbour_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                       radius, lo_runs, hi_runs, start, others):
-    """Per particle, the number of others within ``radius`` (<= cell size); when ``others``
-    is not empty, also write their ids to ``others[start[i]:]``. ``slabs = 0`` queries with
-    ``point_runs``, else with ``cell_runs``."""
+    """Per particle, count the others within ``radius`` (<= cell size) into ``start[i]``.
+
+    When ``others`` is not empty, write their ids to ``others[start[i]:]`` instead.
+    ``slabs = 0`` queries with ``point_runs``, else with ``cell_runs``.
+    """
     r2max = radius * radius
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
@@ -245,7 +257,8 @@ class SpatialHash:
 
     Finds all neighbours within ``cell_size``. ``slabs`` (>= 1) cuts each column into that
     many slabs in z so a query scans ``(2 slabs + 1) / slabs`` cells of height instead of 3
-    (4 slabs: 25 % fewer candidates than 27 cubes)."""
+    (4 slabs: 25 % fewer candidates than 27 cubes).
+    """
 
     def __init__(self, capacity, cell_size, slabs=1):
         self.capacity = int(capacity)
@@ -283,9 +296,11 @@ class SpatialHash:
         self.n = n
 
     def query_pairs(self, radius, per_point=False):
-        """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius`` (<= cell size), as a
-        sorted (M, 2) array, found with ``cell_runs`` (or ``point_runs``). Allocates: for
-        tests and tools, not for the step."""
+        """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius`` (<= cell size).
+
+        A sorted (M, 2) array, found with ``cell_runs`` (or ``point_runs``). Allocates: for
+        tests and tools, not for the step.
+        """
         if radius > self.cell_size:
             raise ValueError('radius must not exceed the cell size')
         n = self.n
@@ -304,8 +319,7 @@ class SpatialHash:
 
 
 def neighbours_reference(x, radius):
-    """Brute force O(N^2): all pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius``, as a
-    sorted (M, 2) array."""
+    """Brute force O(N^2): all pairs ``i < j`` with ``|x_i - x_j| <= radius``, sorted (M, 2)."""
     x = np.asarray(x, dtype=np.float64)
     d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
     i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))

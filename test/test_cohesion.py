@@ -1,0 +1,356 @@
+"""Eqs. 1-2 (cohesion), the minimum distance between strands, water exchange across them.
+
+Timings at 1000 strands x 32 particles: ``PYTHONPATH=. python test/test_cohesion.py``.
+"""
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, StrandSeparation,
+                                      WaterExchange, cohesion_kernel, cohesion_reference,
+                                      exchange_across_strands_reference, kernel_c,
+                                      kernel_support, separate_strands_reference)
+from wethair_ros.sim.density import DensityPass
+from wethair_ros.sim.state import HairState
+
+R, H = 0.002, 0.016          # two 1 mm hairs; kernel radius (cohesion.h)
+
+
+def make_state(x, strand_count, radius=0.001, mass=1e-4):
+    """A HairState whose rest shape and current positions are ``x``."""
+    counts = np.asarray(strand_count, dtype=np.int32)
+    offsets = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int32)
+    st = HairState(np.asarray(x, dtype=np.float64), offsets, counts, radius, mass)
+    st.x[:] = st.rest_local
+    return st
+
+
+def random_cloud(seed, n_strands=40, m=12, spread=0.03, step=0.003):
+    """Random-walk strands in a small box: many pairs within the kernel support."""
+    rng = np.random.default_rng(seed)
+    roots = rng.uniform(-spread / 2, spread / 2, (n_strands, 1, 3))
+    steps = rng.normal(0.0, step, (n_strands, m, 3))
+    steps[:, 0] = 0.0
+    st = make_state((roots + np.cumsum(steps, axis=1)).reshape(-1, 3), [m] * n_strands)
+    st.saturation[:] = rng.uniform(0.0, 1.0, st.n)
+    st.mass[:] = rng.uniform(1e-4, 2e-4, st.n)
+    st.radius[:] = rng.uniform(0.0008, 0.0012, st.n)
+    return st, rng
+
+
+def two_strands(gap=0.006, m=32, length=0.25):
+    """Two parallel straight strands ``gap`` apart along x (the paper's fig. 3 scene)."""
+    z = -np.linspace(0.0, length, m)
+    rest = np.concatenate([np.column_stack([np.full(m, sx), np.zeros(m), z])
+                           for sx in (-gap / 2, gap / 2)])
+    return make_state(rest, [m, m])
+
+
+# --- eq. 2 ----------------------------------------------------------------------------------
+def printed_kernel(r, big_r, h):
+    """Eq. 2 exactly as printed in the paper."""
+    q = (r + h / 2 - big_r) * big_r / h
+    return 32 / h ** 9 * (h - q) ** 3 * q ** 3 if big_r < r <= h else 0.0
+
+
+@pytest.mark.parametrize('big_r, h', [(R, H), (0.03, 1.0)])
+def test_literal_reading_is_the_printed_formula(big_r, h):
+    for r in np.linspace(0.0, 1.2 * h, 997):
+        expected = printed_kernel(r, big_r, h)
+        assert kernel_c(KERNELS['literal'], r, big_r, h) == pytest.approx(expected, rel=1e-12)
+        assert cohesion_kernel(r, big_r, h, 'literal') == pytest.approx(expected, rel=1e-12)
+
+
+@pytest.mark.parametrize('reading', ['shifted', 'remapped'])
+@pytest.mark.parametrize('big_r, h', [(R, H), (0.03, 1.0)])
+def test_default_readings_zero_continuous_and_attractive(reading, big_r, h):
+    code = KERNELS[reading]
+    end = kernel_support(code, big_r, h)
+    peak = 0.5 / h ** 3                             # Akinci's maximum, 32/h^3 * (1/2)^6
+    c = [kernel_c(code, r, big_r, h) for r in np.linspace(0.0, big_r, 50)]
+    assert max(c) == 0.0                            # overlapping hairs: no adhesion
+    c = [kernel_c(code, r, big_r, h) for r in np.linspace(end, 2 * h, 50)]
+    assert max(c) == 0.0                            # too far apart
+    inside = np.linspace(big_r, end, 2002)[1:-1]
+    c = np.array([kernel_c(code, r, big_r, h) for r in inside])
+    assert np.all(c > 0.0)                          # C > 0: eq. 1 pulls i toward j
+    assert c.max() == pytest.approx(peak, rel=1e-4)
+    for eps in (1e-4, 1e-6, 1e-8):                  # continuous at both ends: C -> 0 ...
+        e = eps * (end - big_r)
+        assert kernel_c(code, big_r + e, big_r, h) < 100 * eps * peak
+        assert kernel_c(code, end - e, big_r, h) < 100 * eps * peak
+    # ... and rising in proportion to r - R just beyond contact (the paper's wording)
+    c1, c2 = (kernel_c(code, big_r + e, big_r, h) for e in (1e-5 * h, 2e-5 * h))
+    assert c2 / c1 == pytest.approx(2.0, rel=1e-3)
+    np.testing.assert_allclose(cohesion_kernel(inside, big_r, h, reading), c, rtol=1e-12)
+
+
+def test_shifted_reading_is_akinci_moved_to_contact():
+    r = np.linspace(R, R + H, 500)
+    akinci = cohesion_kernel(r - R + Q0 * H, 0.0, H, 'akinci') * np.pi   # drop Akinci's pi
+    shifted = cohesion_kernel(r, R, H, 'shifted')
+    np.testing.assert_allclose(shifted[1:], np.maximum(akinci[1:], 0.0), rtol=1e-9, atol=1e-6)
+    assert kernel_support(KERNELS['shifted'], R, H) == pytest.approx(R + (1 - Q0) * H)
+    assert cohesion_kernel(Q0 * H, 0.0, H, 'akinci') == pytest.approx(0.0, abs=1e-9)
+
+
+def test_peak_readings_jump_at_contact():
+    """Why they are not the default: C leaps from 0 to its maximum 1/(2 h^3) at r = R."""
+    for reading in ('shifted_peak', 'remapped_peak'):
+        assert kernel_c(KERNELS[reading], R, R, H) == 0.0
+        assert kernel_c(KERNELS[reading], R * (1 + 1e-12), R, H) == pytest.approx(0.5 / H ** 3)
+
+
+def test_numba_and_numpy_kernels_agree():
+    r = np.linspace(0.0, 0.02, 1001)
+    for reading, code in KERNELS.items():
+        c = np.array([kernel_c(code, v, R, H) for v in r])
+        np.testing.assert_allclose(c, cohesion_kernel(r, R, H, reading), rtol=1e-12,
+                                   atol=1e-12 / H ** 3)
+
+
+# --- eq. 1 ----------------------------------------------------------------------------------
+def cohesion_of(st, reading='shifted', s_mean='pair', u_atten=U_ATTEN, delta=0.08):
+    """Total cohesion force per particle, and the density pass that fed it."""
+    dp = DensityPass(st, 4 * st.d0)
+    dp.run(st)
+    cp = CohesionPass(st, H, reading, delta, u_atten, s_mean)
+    cp.run(st, dp.rho_cohesion)
+    return st.force.copy(), dp
+
+
+def test_two_soaked_strands_attract_comparably_to_gravity():
+    st = two_strands()
+    st.saturation[:] = 1.0
+    for wet_mass in (1e-4, 2e-4):        # dry mass, and with wetness.mass_gain = 1 at S = 1
+        st.mass[:] = wet_mass
+        force, _ = cohesion_of(st)
+        accel = force / st.mass[:, None]
+        middle = slice(8, 24)
+        assert np.all(accel[middle, 0] > 0.0)           # strand at -x pulled toward +x
+        assert np.all(accel[32:][middle, 0] < 0.0)      # and the other toward -x
+        a = accel[middle, 0].mean()
+        assert 1.0 < a < 10.0, a                        # a few m/s^2
+        np.testing.assert_allclose(accel[:, 1], 0.0, atol=1e-12)     # nothing along y
+        np.testing.assert_allclose(accel[middle, 2], 0.0, atol=1e-9 * a)  # nor z mid-strand
+
+
+@pytest.mark.parametrize('reading', list(KERNELS))
+@pytest.mark.parametrize('s_mean', ['pair', 'global'])
+def test_forces_cancel_and_match_brute_force(reading, s_mean):
+    st, _ = random_cloud(11)
+    force, dp = cohesion_of(st, reading, s_mean)
+    assert np.abs(force).max() > 0.0
+    scale = np.abs(force).sum()
+    np.testing.assert_allclose(force.sum(axis=0), 0.0, atol=1e-12 * scale)   # F_ji = -F_ij
+    ref = cohesion_reference(st.x, dp.rho_cohesion, st.saturation, st.strand, st.radius, H,
+                             reading, 0.08, U_ATTEN, s_mean)
+    np.testing.assert_allclose(force, ref, rtol=0.0, atol=1e-9 * np.abs(ref).max())
+
+
+def test_dry_hair_feels_no_cohesion():
+    st, _ = random_cloud(12)
+    st.saturation[:] = 0.0
+    for s_mean in ('pair', 'global'):
+        st.force[:] = 1.0
+        force, _ = cohesion_of(st, s_mean=s_mean)
+        assert np.all(force == 0.0)
+
+
+def test_dry_pairs_stay_dry_beside_wet_ones():
+    """Pair mean: a dry particle far from wet ones gets exactly nothing."""
+    st = two_strands(m=16)
+    st.saturation[:] = 0.0
+    st.saturation[12:16] = 1.0                      # the tip of strand 0 is wet
+    force, _ = cohesion_of(st)
+    assert np.all(force[:8] == 0.0) and np.all(force[16:24] == 0.0)
+    assert np.abs(force[28:32]).max() > 0.0         # wet tip pulls the other strand's tip
+
+
+def test_same_strand_pairs_give_no_force():
+    """A single strand curled into a tight helix (its particles 2-10 mm apart, across turns)."""
+    t = np.linspace(0.0, 6 * np.pi, 60)
+    helix = np.column_stack([0.004 * np.cos(t), 0.004 * np.sin(t), -0.0008 * t])
+    st = make_state(helix, [60])
+    st.saturation[:] = 1.0
+    force, _ = cohesion_of(st)
+    assert np.all(force == 0.0)
+
+
+# --- minimum distance -----------------------------------------------------------------------
+def overlapping_strands(seed, n_strands=30, m=6):
+    """Short strands crammed into a 1 cm box, plus a far-away group that is already fine."""
+    rng = np.random.default_rng(seed)
+    roots = rng.uniform(-0.005, 0.005, (n_strands, 1, 3))
+    steps = rng.normal(0.0, 0.002, (n_strands, m, 3))
+    steps[:, 0] = 0.0
+    crammed = (roots + np.cumsum(steps, axis=1)).reshape(-1, 3)
+    far = np.array([1.0, 0.0, 0.0]) + np.arange(2 * m)[:, None] * [0.0, 0.0, -0.003]
+    far[m:, 0] += 0.0021                                     # 2.1 mm from the first: clear
+    st = make_state(np.concatenate([crammed, far]), [m] * (n_strands + 2))
+    st.mass[:] = rng.uniform(1e-4, 3e-4, st.n)
+    return st
+
+
+def closest_other_strand(p, st):
+    d = np.linalg.norm(p[:, None] - p[None, :], axis=2)
+    gap = d - (st.radius[:, None] + st.radius[None, :])
+    gap[st.strand[:, None] == st.strand[None, :]] = np.inf
+    gap[st.is_root[:, None] & st.is_root[None, :]] = np.inf   # two roots cannot move
+    return gap
+
+
+def test_separation_leaves_no_pair_closer_than_r():
+    st = overlapping_strands(21)
+    p = st.x.copy()
+    assert closest_other_strand(p, st).min() < -0.001        # deep overlaps to start with
+    sep = StrandSeparation(st)
+    left = sep.run(p, st, iterations=3000)   # a jammed cluster: Jacobi is slow here
+    assert left == 0
+    assert closest_other_strand(p, st).min() > -1e-6 * R
+    np.testing.assert_array_equal(p[st.is_root], st.x[st.is_root])   # roots are pinned
+    far = slice(st.n - 12, st.n)
+    np.testing.assert_array_equal(p[far], st.x[far])         # already far enough: untouched
+
+
+def test_separation_moves_nothing_when_all_are_apart():
+    st = two_strands(gap=0.0021, m=10)
+    p = st.x.copy()
+    assert StrandSeparation(st).run(p, st) == 0
+    np.testing.assert_array_equal(p, st.x)
+
+
+def test_separation_of_one_pair_is_mass_weighted():
+    st = two_strands(gap=0.001, m=3)                        # 1 mm apart, R = 2 mm
+    st.mass[:] = [1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 3e-4]
+    p = st.x.copy()
+    StrandSeparation(st).run(p, st, iterations=1)
+    moved = p - st.x
+    assert np.linalg.norm(p[5] - p[2]) == pytest.approx(R, rel=1e-12)   # tips: one pass
+    np.testing.assert_allclose(st.mass[2] * moved[2] + st.mass[5] * moved[5], 0.0,
+                               atol=1e-18)                                # centre stays
+    assert moved[2, 0] == pytest.approx(-3 * moved[5, 0])    # lighter one moves 3x more
+
+
+def test_separation_matches_brute_force():
+    st = overlapping_strands(22)
+    p = st.x.copy()
+    StrandSeparation(st).run(p, st, iterations=5)
+    inv_mass = np.where(st.is_root, 0.0, 1.0 / st.mass)
+    ref = separate_strands_reference(st.x, st.strand, st.radius, inv_mass, 5)
+    np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
+
+
+def test_coincident_particles_are_split():
+    st = two_strands(gap=0.0, m=3)                          # the strands coincide
+    p = st.x.copy()
+    StrandSeparation(st).run(p, st, iterations=20)
+    assert np.linalg.norm(p[1:3] - p[4:6], axis=1).min() >= R * (1 - 1e-6)
+
+
+# --- water exchange -------------------------------------------------------------------------
+def test_exchange_conserves_water_and_bounds_saturation():
+    st, rng = random_cloud(31, n_strands=60, spread=0.02)
+    capacity = rng.uniform(0.5e-4, 2e-4, st.n)
+    ex = WaterExchange(st)
+    for rate, dt in ((0.05, 1 / 60), (5.0, 1 / 60), (1e4, 1.0)):   # gentle to absurd
+        water = capacity @ st.saturation
+        ex.run(st, dt, rate, capacity)
+        assert capacity @ st.saturation == pytest.approx(water, rel=1e-12)
+        assert st.saturation.min() >= 0.0 and st.saturation.max() <= 1.0
+    assert np.any(ex.counts > 2)                             # many simultaneous contacts
+
+
+def test_exchange_matches_brute_force():
+    st, rng = random_cloud(32, n_strands=60, spread=0.02)
+    s0 = st.saturation.copy()
+    ref = exchange_across_strands_reference(st.x, s0, st.mass_dry, st.strand, st.radius, 2.0,
+                                            1 / 60)
+    WaterExchange(st).run(st, 1 / 60, 2.0)
+    np.testing.assert_allclose(st.saturation, ref, rtol=0.0, atol=1e-9)
+    assert np.abs(st.saturation - s0).max() > 1e-3           # something did flow
+
+
+def test_exchange_rate_does_not_depend_on_dt():
+    """Two touching particles: the saturation difference decays as exp(-rate t)."""
+    results = []
+    for steps in (1, 4, 60):
+        st = two_strands(gap=0.0025, m=2)                    # only the tips are not roots
+        st.saturation[:] = [0.0, 0.9, 0.0, 0.1]
+        ex = WaterExchange(st)
+        for _ in range(steps):
+            ex.run(st, 1.0 / steps, 0.7)
+        results.append(st.saturation[[1, 3]].copy())
+        assert st.saturation[1] - st.saturation[3] == pytest.approx(0.8 * math.exp(-0.7))
+    np.testing.assert_allclose(results[0], results[2], rtol=1e-12)
+
+
+def test_no_exchange_within_a_strand_or_between_far_strands():
+    st = two_strands(gap=0.01, m=5)
+    st.saturation[:] = np.linspace(0.0, 1.0, 10)
+    before = st.saturation.copy()
+    WaterExchange(st).run(st, 1 / 60, 50.0)
+    np.testing.assert_array_equal(st.saturation, before)
+
+
+# --- the full scalp -------------------------------------------------------------------------
+def scalp_state():
+    """1000 strands x 32 particles combed over a 0.1 m head (the default groom)."""
+    from wethair_ros.sim.groom import scalp_cap
+    g = scalp_cap(1000, 32, 0.25, 0.1)
+    st = HairState(g.rest_local, g.strand_offset, g.strand_count, 0.001, 1e-4)
+    st.x[:] = st.rest_local
+    st.saturation[:] = st.arc
+    st.mass[:] = st.mass_dry * (1.0 + st.saturation)
+    return st
+
+
+@pytest.mark.slow
+def test_scalp_forces_cancel_and_separation_converges():
+    st = scalp_state()
+    dp = DensityPass(st, 4 * st.d0)
+    dp.run(st)
+    cp = CohesionPass(st)
+    cp.run(st, dp.rho_cohesion)
+    assert np.abs(st.force.sum(axis=0)).max() < 1e-12 * np.abs(st.force).sum()
+    accel = np.linalg.norm(st.force / st.mass[:, None], axis=1)
+    assert 0.5 < np.median(accel[st.saturation > 0.5]) < 20.0
+    p = st.x.copy()
+    assert StrandSeparation(st).run(p, st, iterations=60) == 0
+
+
+def benchmark(repeats=60):
+    """Milliseconds per call at 1000 x 32 (best of ``repeats``)."""
+    st = scalp_state()
+    dp = DensityPass(st, 4 * st.d0)
+    cp = CohesionPass(st)
+    sep = StrandSeparation(st)
+    ex = WaterExchange(st)
+    p = st.x.copy()
+
+    def separation():
+        p[:] = st.x
+        sep.run(p, st)
+
+    jobs = {'grid build (density grid)': lambda: dp.grid.build(st.x, st.n),
+            'density (incl. build)': lambda: dp.run(st),
+            'cohesion (incl. build)': lambda: cp.run(st, dp.rho_cohesion),
+            'separation, 4 iterations': separation,
+            'water exchange': lambda: ex.run(st, 1 / 60, 0.05)}
+    for name, job in jobs.items():
+        job()
+        best = min(_timed(job) for _ in range(repeats))
+        print(f'{name:28s} {best * 1e3:7.2f} ms')
+
+
+def _timed(job):
+    t0 = time.perf_counter()
+    job()
+    return time.perf_counter() - t0
+
+
+if __name__ == '__main__':
+    benchmark()
