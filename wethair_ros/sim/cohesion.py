@@ -79,7 +79,7 @@ Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
 SLABS = 1                 # z slabs per cell of the cohesion grid (see neighbours)
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
-U_ATTEN = 2.0             # default U_atten (see the module docstring)
+U_ATTEN = 5.0             # default U_atten (see the module docstring)
 POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
 DELTA = 0.08              # the paper's adhesion coefficient
 

@@ -2,9 +2,10 @@
 
 One step, in the paper's order (each pass lives in the module named after its concept)::
 
-    neighbours (spatial hash) -> density (eq. 3) -> cohesion (eqs. 1-2) -> saturation
-    -> DFTL substeps (predict, strand separation, follow-the-leader + head, velocities)
-    -> fault guard -> adaptive sampling (eq. 4) -> HairOutput
+    cohesion (eqs. 1-2, on the density of the last step's end) -> saturation (water exchange
+    across strands, transport along them) -> DFTL substeps (predict, strand separation,
+    follow-the-leader + head, velocities) -> fault guard -> neighbours (spatial hash)
+    -> density (eq. 3) -> adaptive sampling (eq. 4) -> HairOutput
 
 Data flows one way: inputs (head pose, wetness target, parameters) -> state -> output.
 """
@@ -15,6 +16,8 @@ import numpy as np
 
 from . import dftl
 from .adaptive import AdaptiveSampler
+from .cohesion import CohesionPass, StrandSeparation, WaterExchange
+from .density import DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
 from .saturation import SaturationPass, WetnessRates
@@ -22,7 +25,7 @@ from .state import HairState
 from .. import parameters
 
 MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
-STAGES = ('neighbours', 'density', 'cohesion', 'saturation', 'dftl', 'adaptive')
+STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
 class HairSimulator:
@@ -40,6 +43,7 @@ class HairSimulator:
         self._stiffness = np.empty(n)
         self._damping = np.empty(n)
         self._bad = np.zeros(s, dtype=np.bool_)
+        self._finite = np.zeros(n, dtype=np.bool_)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
         self.step_ms = 0.0
         self.steps = 0
@@ -49,6 +53,12 @@ class HairSimulator:
         self.water = SaturationPass(self.state)
         st = self.state
         st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
+        self.density_pass = DensityPass(st, p['density.alpha'] * st.d0)
+        self.cohesion = CohesionPass(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
+                                     delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
+                                     s_mean=p['cohesion.s_mean'])
+        self.separation = StrandSeparation(st)
+        self.exchange = WaterExchange(st)
         self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'])
         self.output = None
         self._apply_params()
@@ -87,6 +97,11 @@ class HairSimulator:
             gravity_flow=rates.gravity_flow * p['dynamics.gravity'] / 9.81)
         self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
         self._collide = bool(self.groom.collide_with_head)
+        if self.density_pass.h != p['density.alpha'] * st.d0:
+            self.density_pass.set_support(st, p['density.alpha'] * st.d0)
+        self.cohesion.configure(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
+                                delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
+                                s_mean=p['cohesion.s_mean'])
 
     # --- the step -----------------------------------------------------------------------------
     def reset(self):
@@ -99,6 +114,8 @@ class HairSimulator:
         st.v[:] = 0.0
         st.force[:] = 0.0
         st.correction[:] = 0.0
+        self._timed('neighbours', self.density_pass.grid.build, st.x, st.n)
+        self._timed('density', self.density_pass.run, st, self.density_pass.grid)
         self.sampler.reset()
         self._refine()
 
@@ -108,10 +125,17 @@ class HairSimulator:
             raise ValueError(f'dt must be positive and finite, got {dt}')
         t_start = time.perf_counter()
         st = self.state
+        self._guard()   # state written from outside since the last step never reaches a pass
         st.x_prev[:] = st.x
-        self._timed('saturation', self.water.run, st, self.wetness_target, dt, self._rates)
+        # Eq. 1 uses the density of the last step's end: the particles have not moved since.
+        self._timed('cohesion', self._cohesion)
+        self._timed('saturation', self._saturation, dt)
         self._timed('dftl', self._dynamics, dt)
         self._guard()
+        # Density on the moved particles: refinement, the published fields and the next
+        # step's cohesion all describe the positions they go out with.
+        self._timed('neighbours', self.density_pass.grid.build, st.x, st.n)
+        self._timed('density', self.density_pass.run, st, self.density_pass.grid)
         self._timed('adaptive', self._refine)
         self.step_ms = (time.perf_counter() - t_start) * 1e3
         self.steps += 1
@@ -122,11 +146,28 @@ class HairSimulator:
         fn(*args)
         self.stage_ms[stage] = (time.perf_counter() - t0) * 1e3
 
+    def _cohesion(self):
+        """Eq. 1 into ``state.force``; nothing to do (and zero force) while all hair is dry."""
+        st = self.state
+        if self.params['cohesion.enabled'] and st.saturation.max() > 0.0:
+            self.cohesion.run(st, self.density_pass.rho_cohesion)
+        else:
+            st.force[:] = 0.0
+
+    def _saturation(self, dt):
+        """Water between touching strands, then along strands, absorption, drying, drips."""
+        st = self.state
+        rate = self.params['wetness.diffusion_across']
+        if rate > 0.0 and st.saturation.max() > 0.0:
+            self.exchange.run(st, dt, rate, self.water.water_capacity)
+        self.water.run(st, self.wetness_target, dt, self._rates)
+
     def _dynamics(self, dt):
         """DFTL substeps (METHOD.md §1) with the head moving from its pose to the target."""
         p, st = self.params, self.state
         substeps = p['substeps']
         h = dt / substeps
+        separate = p['collision.strands']
         # Wet hair is stiffer and more damped (METHOD.md §4), smoothly with saturation.
         np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
         np.minimum(self._stiffness, 0.999, out=self._stiffness)
@@ -135,6 +176,8 @@ class HairSimulator:
             dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._stiffness,
                          self._damping, st.strand_offset, st.strand_count, rot, trans, h,
                          p['dynamics.gravity'])
+            if separate:
+                self.separation.run(st.p, st)
             dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,
                                    st.strand_offset, st.strand_count, rot, trans,
                                    self._collision_axes, self._collide)
@@ -148,9 +191,25 @@ class HairSimulator:
         dftl.reset_bad_strands(st.x, st.v, st.strand_offset, st.strand_count, st.rest_local,
                                self.head.matrix(), self.head.position,
                                self.params['dynamics.max_speed'], self._bad)
+        np.isfinite(st.saturation, out=self._finite)
+        if not self._finite.all():
+            self._reset_bad_water()
         bad = int(np.count_nonzero(self._bad))
         self.strand_resets += bad
         return bad
+
+    def _reset_bad_water(self):
+        """Strands with a non-finite saturation get the target profile back (rare path).
+
+        Left alone, a NaN there would make the strand's mass NaN and reset it every step.
+        """
+        st, p = self.state, self.params
+        bad_water = np.zeros_like(self._bad)
+        bad_water[st.strand[~self._finite]] = True
+        self._bad |= bad_water
+        wet = bad_water[st.strand]
+        st.saturation[wet] = self.wetness_target * st.arc[wet] ** p['wetness.tip_exponent']
+        st.mass[wet] = st.mass_dry[wet] * (1.0 + p['wetness.mass_gain'] * st.saturation[wet])
 
     def _refine(self):
         """Adaptive sampling (paper II.2): guides + Bezier particles where wet strands bend."""

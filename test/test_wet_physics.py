@@ -1,0 +1,128 @@
+"""Wet hair as a whole (paper II.1, figs. 1b and 3): cohesion clumps wet strands, never dry ones,
+and keeps them at least R apart; the water is accounted for."""
+
+import numpy as np
+import pytest
+
+from conftest import vigorous_pose
+from wethair_ros.sim.simulator import HairSimulator
+
+DT = 1.0 / 60.0
+R = 0.002          # r_a + r_b for the default hair radius of 1 mm
+
+
+def two_strands(wetness, **extra):
+    return HairSimulator({'groom.kind': 'two_strands', 'groom.particles_per_strand': 9,
+                          'wetness.initial': wetness,
+                          'adaptive.enabled': False, **extra})
+
+
+def gaps(sim):
+    """Distance between particle k of strand 0 and particle k of strand 1, root to tip."""
+    x = sim.state.x
+    return np.linalg.norm(x[:9] - x[9:], axis=1)
+
+
+def min_cross_distance(sim):
+    x = sim.state.x
+    return np.linalg.norm(x[:9, None] - x[None, 9:], axis=2).min()
+
+
+def test_dry_strands_keep_their_gap():
+    sim = two_strands(0.0)
+    for _ in range(240):
+        sim.step(DT)
+    np.testing.assert_allclose(gaps(sim), 0.006, atol=1e-6)
+
+
+def test_wet_strands_meet_at_contact_distance_tips_first():
+    sim = two_strands(1.0)
+    first_touch = None
+    for k in range(600):
+        sim.step(DT)
+        g = gaps(sim)
+        assert min_cross_distance(sim) >= R * 0.97          # no overlap beyond 3 %
+        if first_touch is None and g[-1] < 0.003:
+            first_touch = g.copy()
+    assert first_touch is not None, 'the wet tips never came together'
+    # With saturation rising toward the tips (fig. 1b), the tips meet first.
+    assert first_touch[4] > first_touch[-1] + 0.001
+    final = gaps(sim)
+    assert final[-1] < 0.0025 and final[-1] >= R * 0.97      # at contact distance, not inside
+    assert final[0] == pytest.approx(0.006, abs=1e-9)       # the roots stay where they are
+
+
+def lower_half_nearest_other(sim):
+    """Mean distance from a particle in the lower half of the hair to the nearest particle of
+    another strand (the clumping measure)."""
+    st = sim.state
+    lower = np.flatnonzero(st.arc > 0.5)
+    d = np.linalg.norm(st.x[lower, None] - st.x[None, :], axis=2)
+    d[st.strand[lower, None] == st.strand[None, :]] = np.inf
+    return d.min(axis=1).mean()
+
+
+@pytest.fixture(scope='module')
+def scalp_runs():
+    """The same scalp, settled dry, then 5 s of head motion and 2 s of rest, dry or wetted."""
+    params = {'groom.strands': 200, 'groom.particles_per_strand': 16, 'groom.length': 0.25,
+              'adaptive.enabled': False}
+    runs = {}
+    for name, wetness in (('dry', 0.0), ('wet', 1.0)):
+        sim = HairSimulator(params)
+        for _ in range(120):                                # settle under gravity, dry
+            sim.step(DT)
+        start = lower_half_nearest_other(sim)
+        sim.set_wetness(wetness)
+        for k in range(300):
+            sim.set_head_pose(*vigorous_pose((k + 1) * DT, shake_hz=1.0, shake_deg=15.0,
+                                             nod_deg=5.0, sway=0.01))
+            sim.step(DT)
+        for _ in range(120):                                # let it settle
+            sim.step(DT)
+        runs[name] = (start, lower_half_nearest_other(sim), sim)
+    return runs
+
+
+def test_wet_scalp_clumps_and_dry_does_not(scalp_runs):
+    dry_start, dry_end, _ = scalp_runs['dry']
+    wet_start, wet_end, _ = scalp_runs['wet']
+    assert dry_start == pytest.approx(wet_start)             # same groom, same settling
+    assert dry_end == pytest.approx(dry_start, rel=0.05)     # dry hair does not clump
+    assert wet_end < 0.75 * wet_start                        # wet hair clumps clearly
+
+
+def nearest_other_strand(sim):
+    st = sim.state
+    d = np.linalg.norm(st.x[:, None] - st.x[None, :], axis=2)
+    d[st.strand[:, None] == st.strand[None, :]] = np.inf
+    return d.min(axis=1)
+
+
+def test_wet_scalp_keeps_strands_apart(scalp_runs):
+    """Clumps do not collapse into one line: the minimum distance R holds for almost all.
+
+    The separation acts on predicted positions before follow-the-leader, which then moves
+    particles a little; so a few particles end up somewhat closer than R, none near zero.
+    """
+    nearest = nearest_other_strand(scalp_runs['wet'][2])
+    assert np.mean(nearest >= 0.9 * R) >= 0.95
+    assert nearest.min() >= 0.2 * R
+
+
+def test_water_balance_and_bounds_over_1000_steps():
+    sim = HairSimulator({'groom.strands': 100, 'groom.particles_per_strand': 16,
+                         'wetness.initial': 0.0, 'adaptive.enabled': False,
+                         'wetness.drying_rate': 0.2, 'wetness.absorption_rate': 3.0})
+    water = sim.water
+    stored0 = water.stored_water(sim.state)
+    for k in range(1000):
+        sim.set_wetness(1.0 if (k // 250) % 2 == 0 else 0.0)
+        sim.set_head_pose(*vigorous_pose((k + 1) * DT, shake_hz=1.0, shake_deg=20.0))
+        sim.step(DT)
+        s = sim.state.saturation
+        assert s.min() >= 0.0 and s.max() <= 1.0
+    change = water.stored_water(sim.state) - stored0
+    balance = water.absorbed - water.dripped - water.evaporated
+    assert water.absorbed > 0 and water.evaporated > 0
+    assert abs(balance - change) <= 1e-6 * water.absorbed
