@@ -17,7 +17,7 @@ import math
 import sys
 
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -29,6 +29,7 @@ from rclpy.time import Time
 from std_msgs.msg import Float32
 
 from wethair_ros.parameters import Param
+from wethair_ros.ros_params import descriptor
 from wethair_ros.sim.motion import (make_motion, make_wetness_schedule, MOTIONS,
                                     MotionFileError, WETNESS_SCHEDULES)
 
@@ -59,20 +60,6 @@ POSITION = 'position'   # double[3], base position of the motion (m); not in the
 MOTION_KEYS = ('motion', 'motion_file', 'motion_loop', 'amplitude_deg', 'frequency_hz',
                'radius', 'speed', POSITION)
 WETNESS_KEYS = ('wetness_schedule', 'wetness_period')
-
-
-def _descriptor(param):
-    descriptor = ParameterDescriptor(description=param.description, read_only=param.read_only)
-    if isinstance(param.default, float):
-        # Dynamic typing lets '-p rate_hz:=50' (an integer) through; checked and converted here.
-        descriptor.dynamic_typing = True
-        lo, hi = param.range
-        descriptor.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi)]
-    if param.choices:
-        descriptor.additional_constraints = 'one of: ' + ', '.join(param.choices)
-    if param.unit:
-        descriptor.description += f' [{param.unit}]'
-    return descriptor
 
 
 def checked_value(name, value):
@@ -146,7 +133,7 @@ class PosePlayer(Node):
     def _declare_parameters(self):
         config = {}
         for param in PLAYER_PARAMETERS:
-            value = self.declare_parameter(param.name, param.default, _descriptor(param)).value
+            value = self.declare_parameter(param.name, param.default, descriptor(param)).value
             config[param.name] = checked_value(param.name, value)
         position = self.declare_parameter(POSITION, [0.0, 0.0, 0.0], ParameterDescriptor(
             description='base position [x, y, z] of the motion (m)', dynamic_typing=True)).value
