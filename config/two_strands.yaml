@@ -8,6 +8,9 @@
     groom.length: 0.25
     wetness.initial: 1.0
     wetness.tip_exponent: 1.0
+    # One neighbour strand instead of the dozens around a particle on a scalp: eq. 1 needs a
+    # larger U_atten to pull the pair together within a few seconds.
+    cohesion.u_atten: 5.0
     adaptive.angle_deg: 10.0
     markers.decimation: 1
     rerun.path: "two_strands.rrd"

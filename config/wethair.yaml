@@ -86,7 +86,7 @@
     # adhesion coefficient delta (eq. 1) range 0 .. 10
     cohesion.delta: 0.08
     # U_atten: scale of cohesion for hair in water (eq. 1) range 0 .. 1e+06
-    cohesion.u_atten: 1.0
+    cohesion.u_atten: 0.3
     # reading of the kernel C(r) of eq. 2 one of shifted | remapped | literal
     cohesion.kernel: "shifted"
     # kernel radius h of eq. 2 [m] range 0.0001 .. 1

@@ -107,7 +107,7 @@ PARAMETERS = (
     P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
     P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
     P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
-    P('cohesion.u_atten', 5.0, 'U_atten: scale of cohesion for hair in water (eq. 1)',
+    P('cohesion.u_atten', 0.3, 'U_atten: scale of cohesion for hair in water (eq. 1)',
       (0.0, 1e6)),
     P('cohesion.kernel', 'shifted', 'reading of the kernel C(r) of eq. 2',
       choices=('shifted', 'remapped', 'literal')),

@@ -20,11 +20,11 @@ forces cancel to round-off.
   nothing and cohesion appears where the water is; ``global``: the mean saturation of all
   particles (the paper's wording, "the mean saturation of hair particles").
 * ``U_atten``: the paper's damping coefficient for hair under water; here the overall scale,
-  in N m^3 / kg^2 (with ``rho`` in kg and ``C`` in 1/m^3 the force is in N). ``U_ATTEN = 2``
+  in N m^3 / kg^2 (with ``rho`` in kg and ``C`` in 1/m^3 the force is in N). ``U_atten = 5``
   gives two soaked strands 6 mm apart (R = 2 mm, h = 16 mm, delta = 0.08, 32 particles over
-  0.25 m) a pull toward each other of 2.7 m/s^2 at m = 1e-4 kg and 5.4 m/s^2 at the soaked
-  mass 2e-4 kg (``wetness.mass_gain = 1``): comparable to gravity. On the 1000-strand scalp at
-  rest the median pull is a few m/s^2 too (``rho`` is normalised at rest).
+  0.25 m) a pull toward each other of 6.8 m/s^2 at m = 1e-4 kg and 13.6 m/s^2 at the soaked
+  mass 2e-4 kg (``wetness.mass_gain = 1``): comparable to gravity; the force is linear in
+  ``U_atten`` (the default ``U_ATTEN`` is below).
 
 Eq. 2's kernel ``C(r)``, ``R = r_a + r_b``; ``u = q / h``, ``a(u) = (1 - u)^3 u^3`` and the
 printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
@@ -67,8 +67,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (FASTMATH, SpatialHash, cell_runs, chunk_range, gather_sorted,
-                         grid_cell, point_runs)
+from .neighbours import (CHUNKS, FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
+                         gather_sorted, grid_cell, point_runs, sum_slices)
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -79,9 +79,12 @@ Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
 SLABS = 1                 # z slabs per cell of the cohesion grid (see neighbours)
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
-U_ATTEN = 5.0             # default U_atten (see the module docstring)
+U_ATTEN = 0.3             # default U_atten (see the module docstring)
 POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
+LIST_CELL = 2.0           # contact lists: cell = 2 x list radius, 4 slabs (~13 candidates)
 DELTA = 0.08              # the paper's adhesion coefficient
+SKIN = 0.5                # separation: contact list radius R + SKIN * R, reused while valid
+PAIRS_PER_PARTICLE = 8    # contact list capacity (pairs per particle, at least 256 a chunk)
 
 
 # --- eq. 2 --------------------------------------------------------------------------------
@@ -185,9 +188,10 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 # --- eq. 1 --------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, error_model='numpy')
 def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, inv_h,
-                    norm, scale, s_global):
-    """Eq. 1 with the ``shifted`` kernel over the candidate runs of sorted particle ``k``.
+                    norm, scale, s_global, acc_x, acc_y, acc_z):
+    """Eq. 1 with the ``shifted`` kernel between sorted particle ``k`` and the later ones.
 
+    Returns the force on ``k`` and subtracts each term from its partner's accumulator.
     Branch-free so that it vectorises (every candidate is evaluated, a mask selects). Not
     inlined at the numba level: that would drop the fast-math flags and the vectorisation.
     """
@@ -195,7 +199,8 @@ def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rh
     fy = 0.0
     fz = 0.0
     for t in range(runs):
-        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+        start = max(lo[t], k + 1)
+        for kk in range(np.uint64(start), np.uint64(max(hi[t], start))):
             dx = sx[k] - sx[kk]
             dy = sy[k] - sy[kk]
             dz = sz[k] - sz[kk]
@@ -211,20 +216,23 @@ def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rh
             fx += f * dx
             fy += f * dy
             fz += f * dz
+            acc_x[kk] -= f * dx
+            acc_y[kk] -= f * dy
+            acc_z[kk] -= f * dz
     return fx, fy, fz
 
 
 @njit(cache=True, error_model='numpy')
 def _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, code, h,
-                 support2, scale, s_global):
-    """Eq. 1 in any reading over the candidate runs of sorted particle ``k`` (scalar)."""
+                 support2, scale, s_global, acc_x, acc_y, acc_z):
+    """Eq. 1 in any reading between sorted particle ``k`` and the later ones (scalar)."""
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     fx = 0.0
     fy = 0.0
     fz = 0.0
     for t in range(runs):
-        for kk in range(lo[t], hi[t]):
+        for kk in range(max(lo[t], k + 1), hi[t]):
             dx = sx[k] - sx[kk]
             dy = sy[k] - sy[kk]
             dz = sz[k] - sz[kk]
@@ -238,45 +246,59 @@ def _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, 
             fx += f * dx
             fy += f * dy
             fz += f * dz
+            acc_x[kk] -= f * dx
+            acc_y[kk] -= f * dy
+            acc_z[kk] -= f * dz
     return fx, fy, fz
 
 
 @njit(cache=True, parallel=True, error_model='numpy')
 def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                     lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, support,
-                    scale, s_global, force):
-    """Eq. 1 summed per particle over particles of other strands: ``force[i] = sum_j F_ij``.
+                    scale, s_global, acc):
+    """Eq. 1 summed per particle over particles of other strands: ``sum_j F_ij``.
 
     Sorted-order inputs ``s_*``; ``support`` bounds the kernel's support for every pair (<=
     the cell size); ``scale = delta * U_atten``; ``s_global < 0`` selects the pair mean of the
     saturations, else it is ``S_mean``. A dry pair (``S_mean = 0``) gives exactly 0.
-    Parallel over particles, each writing only its own row of ``force``.
+    Each pair is evaluated once, from the particle first in the sorted order: ``F_ij`` goes
+    to i, ``F_ji = -F_ij`` (bitwise) to j, so the forces cancel to round-off. Slice ``c``
+    accumulates into ``acc[:, c]`` (3, slices, N), in sorted order; ``sum_slices`` adds up.
     """
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     support2 = support * support
-    chunks = lo_runs.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
+    slices = acc.shape[1]
+    for c in prange(slices):
+        acc_x = acc[0, c]
+        acc_y = acc[1, c]
+        acc_z = acc[2, c]
+        acc_x[:n] = 0.0
+        acc_y[:n] = 0.0
+        acc_z[:n] = 0.0
         lo = lo_runs[c]
         hi = hi_runs[c]
-        runs = 0
-        last = (np.int64(0), np.int64(0), np.int64(0))
-        for k in range(k0, k1):
-            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-            if k == k0 or cell != last:
-                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
-                last = cell
-            if code == SHIFTED:
-                fx, fy, fz = _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
-                                             s_sat, s_rho, inv_h, norm, scale, s_global)
-            else:
-                fx, fy, fz = _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
-                                          s_sat, s_rho, code, h, support2, scale, s_global)
-            i = entries[k]
-            force[i, 0] = fx
-            force[i, 1] = fy
-            force[i, 2] = fz
+        for chunk in range(c, lo_runs.shape[0], slices):
+            k0, k1 = chunk_range(chunk, n, lo_runs.shape[0])
+            runs = 0
+            last = (np.int64(0), np.int64(0), np.int64(0))
+            for k in range(k0, k1):
+                cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+                if k == k0 or cell != last:
+                    runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo,
+                                     hi)
+                    last = cell
+                if code == SHIFTED:
+                    fx, fy, fz = _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand,
+                                                 s_radius, s_sat, s_rho, inv_h, norm, scale,
+                                                 s_global, acc_x, acc_y, acc_z)
+                else:
+                    fx, fy, fz = _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
+                                              s_sat, s_rho, code, h, support2, scale,
+                                              s_global, acc_x, acc_y, acc_z)
+                acc_x[k] += fx
+                acc_y[k] += fy
+                acc_z[k] += fz
 
 
 def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=DELTA,
@@ -306,6 +328,8 @@ class CohesionPass:
         self.s_radius = np.zeros(n)
         self.s_sat = np.zeros(n)
         self.s_rho = np.zeros(n)
+        self.acc = np.zeros((3, SLICES, n))    # per-slice force sums (see cohesion_forces)
+        self.zeros = np.zeros(n)
         self.h = self.code = self.delta = self.u_atten = self.s_mean = None
         self.configure(state, h, kernel, delta, u_atten, s_mean)
 
@@ -345,7 +369,82 @@ class CohesionPass:
         gather_sorted(g.entries, n, rho, self.s_rho)
         cohesion_forces(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
                         g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
-                        self.s_rho, self.code, self.h, self.support, scale, s_global, out)
+                        self.s_rho, self.code, self.h, self.support, scale, s_global, self.acc)
+        for axis in range(3):
+            sum_slices(n, g.entries, self.acc[axis], out[:, axis], self.zeros)
+
+
+# --- contact lists --------------------------------------------------------------------------
+@njit(cache=True, parallel=True)
+def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs, hi_runs,
+                reach, s_strand, s_radius, factor, skin, first, second, found):
+    """Every pair of particles of different strands closer than ``factor * R_ij + skin``, once.
+
+    ``reach`` bounds that distance for all pairs. Chunk ``c`` of the sorted order writes its
+    pairs (particle ids) to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size
+    // chunks``; ``found[c]`` is their number, or -1 if they did not fit (the list is then
+    unusable, see ``pairs_fit``).
+    """
+    chunks = lo_runs.shape[0]
+    per = first.size // chunks
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        base = c * per
+        m = 0
+        for k in range(k0, k1):
+            runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start, mask,
+                              lo, hi)
+            for t in range(runs):
+                for kk in range(max(lo[t], k + 1), hi[t]):    # later in the order: once
+                    if s_strand[kk] == s_strand[k]:
+                        continue
+                    dx = sx[k] - sx[kk]
+                    dy = sy[k] - sy[kk]
+                    dz = sz[k] - sz[kk]
+                    limit = factor * (s_radius[k] + s_radius[kk]) + skin
+                    if dx * dx + dy * dy + dz * dz < limit * limit:
+                        if m < per:
+                            first[base + m] = entries[k]
+                            second[base + m] = entries[kk]
+                        m += 1
+        found[c] = m if m <= per else -1
+
+
+def pairs_fit(found):
+    """Whether every chunk's pairs fitted into the list."""
+    return int(found.min()) >= 0
+
+
+class ContactList:
+    """Pairs of particles of different strands within a distance, from a grid built here.
+
+    Fixed capacity (``PAIRS_PER_PARTICLE`` per particle); ``build`` returns False when the pairs
+    do not fit, and the caller then falls back to a pass without the list.
+    """
+
+    def __init__(self, n, reach):
+        self.reach = float(reach)
+        self.grid = SpatialHash(n, LIST_CELL * self.reach, slabs=4)
+        capacity = max(PAIRS_PER_PARTICLE * n, 256 * CHUNKS)
+        self.first = np.zeros(capacity, dtype=np.int32)
+        self.second = np.zeros(capacity, dtype=np.int32)
+        self.found = np.zeros(CHUNKS, dtype=np.int64)
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+
+    def build(self, x, state, factor, skin):
+        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); False if they overflow."""
+        n = state.n
+        g = self.grid
+        g.build(x, n)
+        gather_sorted(g.entries, n, state.strand, self.s_strand)
+        gather_sorted(g.entries, n, state.radius, self.s_radius)
+        close_pairs(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
+                    g.mask, g.lo, g.hi, self.reach, self.s_strand, self.s_radius, factor, skin,
+                    self.first, self.second, self.found)
+        return pairs_fit(self.found)
 
 
 # --- minimum distance between strands -------------------------------------------------------
@@ -451,16 +550,90 @@ def separate_strands_reference(p, strand, radius, inv_mass, iterations):
     return p
 
 
+@njit(cache=True)
+def separation_from_pairs(p, first, second, found, radius, w, n, delta, count, deep):
+    """One Jacobi iteration of the minimum distance over a contact list (see ``ContactList``).
+
+    Sums into ``delta`` (N, 3) the pair corrections ``w_i / (w_i + w_j) * (R_ij - r) * (p_i -
+    p_j) / r`` of the listed pairs closer than ``R_ij``, counts them in ``count`` and those
+    deeper than ``SLOP * R_ij`` in ``deep``; returns how many particles have a deep one. The
+    same terms as ``separation_step``, each pair evaluated once for both of its particles.
+    """
+    delta[:n] = 0.0
+    count[:n] = 0
+    deep[:n] = 0
+    per = first.size // found.size
+    for c in range(found.size):
+        for t in range(c * per, c * per + found[c]):
+            i = first[t]
+            j = second[t]
+            dx = p[i, 0] - p[j, 0]
+            dy = p[i, 1] - p[j, 1]
+            dz = p[i, 2] - p[j, 2]
+            r2 = dx * dx + dy * dy + dz * dz
+            big_r = radius[i] + radius[j]
+            if not r2 < big_r * big_r:
+                continue
+            w_sum = w[i] + w[j]
+            if w_sum == 0.0:
+                continue                      # two roots: nothing can move
+            r = math.sqrt(r2)
+            if r > 1e-9 * big_r:
+                length = (big_r - r) / r
+            else:                             # coincident: split along x by index
+                dx = 1.0 if i < j else -1.0
+                dy = 0.0
+                dz = 0.0
+                length = big_r
+            share_i = w[i] / w_sum * length
+            share_j = w[j] / w_sum * length
+            delta[i, 0] += share_i * dx
+            delta[i, 1] += share_i * dy
+            delta[i, 2] += share_i * dz
+            delta[j, 0] -= share_j * dx
+            delta[j, 1] -= share_j * dy
+            delta[j, 2] -= share_j * dz
+            count[i] += 1
+            count[j] += 1
+            d = r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
+            deep[i] += d
+            deep[j] += d
+    moved = 0
+    for i in range(n):
+        moved += deep[i] > 0
+    return moved
+
+
+@njit(cache=True)
+def _apply_mean(p, delta, count, n, p_listed):
+    """``p += delta / count``; returns the largest move since ``p_listed`` (squared)."""
+    drift2 = 0.0
+    for i in range(n):
+        if count[i] > 0:
+            for a in range(3):
+                p[i, a] += delta[i, a] / count[i]
+        d2 = ((p[i, 0] - p_listed[i, 0]) ** 2 + (p[i, 1] - p_listed[i, 1]) ** 2
+              + (p[i, 2] - p_listed[i, 2]) ** 2)
+        drift2 = max(drift2, d2)
+    return drift2
+
+
 class StrandSeparation:
     """Keep particles of different strands at least ``R = r_a + r_b`` apart.
 
-    Applied to the predicted positions, before follow-the-leader.
+    Applied to the predicted positions, before follow-the-leader. The pairs within ``R + SKIN
+    * R_max`` are listed once per ``run`` and the Jacobi iterations go over that list. The list
+    stays exact while no particle has moved more than half the skin since it was made (a pair
+    left out was at least ``R + skin`` apart); after a larger move it is rebuilt. If the pairs
+    overflow the list, the iterations rebuild a grid each instead (``separation_step``).
     """
 
     def __init__(self, state, iterations=4):
         n = state.n
         self.iterations = int(iterations)
         self.reach = 2.0 * float(state.radius.max())     # the largest R
+        self.skin = SKIN * self.reach
+        self.contacts_list = ContactList(n, self.reach + self.skin)
         self.grid = SpatialHash(n, POINT_CELL * self.reach)
         self.inv_mass = np.zeros(n)
         self.s_strand = np.zeros(n, dtype=np.int32)
@@ -468,6 +641,9 @@ class StrandSeparation:
         self.s_w = np.zeros(n)
         self.delta = np.zeros((n, 3))
         self.contacts = np.zeros(n, dtype=np.int32)
+        self.count = np.zeros(n, dtype=np.int32)
+        self.p_listed = np.zeros((n, 3))
+        self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
     def run(self, p, state, iterations=None):
         """Project ``p`` (N, 3) in place; return how many particles still overlap.
@@ -476,10 +652,33 @@ class StrandSeparation:
         of the last iteration (0: converged, the iterations stopped early).
         """
         n = state.n
-        g = self.grid
         _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
+        iterations = self.iterations if iterations is None else int(iterations)
+        cl = self.contacts_list
         moved = 0
-        for _ in range(self.iterations if iterations is None else int(iterations)):
+        listed = False
+        for it in range(iterations):
+            if not listed:
+                if not cl.build(p, state, 1.0, self.skin):
+                    return self._run_on_grid(p, state, iterations - it)
+                self.p_listed[:n] = p[:n]
+                self.list_builds += 1
+                listed = True
+            moved = separation_from_pairs(p, cl.first, cl.second, cl.found, state.radius,
+                                          self.inv_mass, n, self.delta, self.count,
+                                          self.contacts)
+            if moved == 0:
+                break
+            drift2 = _apply_mean(p, self.delta, self.count, n, self.p_listed)
+            listed = drift2 < (0.49 * self.skin) ** 2     # two particles: under one skin
+        return moved
+
+    def _run_on_grid(self, p, state, iterations):
+        """The iterations without a list: a grid on ``p`` each (pairs overflowed the list)."""
+        n = state.n
+        g = self.grid
+        moved = 0
+        for _ in range(iterations):
             g.build(p, n)
             gather_sorted(g.entries, n, state.strand, self.s_strand)
             gather_sorted(g.entries, n, state.radius, self.s_radius)
@@ -557,6 +756,39 @@ def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, 
 
 
 @njit(cache=True)
+def exchange_from_pairs(first, second, found, saturation, water_capacity, n, k_rate, counts,
+                        water_in):
+    """``exchange_flux`` over a contact list of touching pairs (see ``ContactList``).
+
+    Counts the contacts of every particle, then adds each pair's ``q = k_ij c_ij (S_j - S_i)``
+    to i and subtracts it from j: exactly what one gains the other loses. Returns the number
+    of pairs.
+    """
+    counts[:n] = 0
+    water_in[:n] = 0.0
+    per = first.size // found.size
+    pairs = 0
+    for c in range(found.size):
+        for t in range(c * per, c * per + found[c]):
+            counts[first[t]] += 1
+            counts[second[t]] += 1
+            pairs += 1
+    for c in range(found.size):
+        for t in range(c * per, c * per + found[c]):
+            i = first[t]
+            j = second[t]
+            cap_sum = water_capacity[i] + water_capacity[j]
+            if cap_sum <= 0.0:
+                continue
+            k_pair = min(k_rate, 1.0 / max(counts[i], counts[j]))
+            c_pair = water_capacity[i] * water_capacity[j] / cap_sum
+            q = k_pair * c_pair * (saturation[j] - saturation[i])
+            water_in[i] += q
+            water_in[j] -= q
+    return pairs
+
+
+@njit(cache=True)
 def _apply_water(saturation, water_capacity, water_in, n):
     for i in range(n):
         if water_capacity[i] > 0.0:
@@ -595,6 +827,7 @@ class WaterExchange:
         n = state.n
         self.contact = float(contact)
         self.reach = 2.0 * self.contact * float(state.radius.max())
+        self.contacts_list = ContactList(n, self.reach)
         self.grid = SpatialHash(n, POINT_CELL * self.reach)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
@@ -614,7 +847,14 @@ class WaterExchange:
             return
         n = state.n
         cap = state.mass_dry if water_capacity is None else water_capacity
-        g = self.grid
+        k_rate = 1.0 - math.exp(-rate * dt)
+        cl = self.contacts_list
+        if cl.build(state.x, state, self.contact, 0.0):
+            if exchange_from_pairs(cl.first, cl.second, cl.found, state.saturation, cap, n,
+                                   k_rate, self.counts, self.water_in) > 0:
+                _apply_water(state.saturation, cap, self.water_in, n)
+            return
+        g = self.grid               # too many contacts for the list: two passes on a grid
         g.build(state.x, n)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
@@ -623,6 +863,6 @@ class WaterExchange:
         args = (n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab, g.mask,
                 g.lo, g.hi, self.reach, self.s_strand, self.s_radius)
         contact_counts(*args, self.contact, self.counts)
-        exchange_flux(*args, self.s_sat, self.s_cap, self.counts, self.contact,
-                      1.0 - math.exp(-rate * dt), self.water_in)
+        exchange_flux(*args, self.s_sat, self.s_cap, self.counts, self.contact, k_rate,
+                      self.water_in)
         _apply_water(state.saturation, cap, self.water_in, n)
