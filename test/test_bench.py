@@ -1,0 +1,279 @@
+"""The benchmark runs and reports what it promises; its baselines compute the same physics.
+
+No timing is asserted anywhere: CI only proves that ``python -m wethair_ros.bench --quick
+--json --no-node`` works (run in-process, through its ``main``) and that its JSON has the
+promised shape, and the baselines are checked pass by pass and step by step against the real
+simulator and the brute-force references (so their timings compare equal work).
+"""
+
+import contextlib
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+
+from wethair_ros import baselines, bench
+from wethair_ros.sim.cohesion import cohesion_reference, exchange_across_strands_reference
+from wethair_ros.sim.density import density_reference
+from wethair_ros.sim.motion import shake
+from wethair_ros.sim.simulator import HairSimulator
+
+DT = 1.0 / 60.0
+NAMES = sorted(baselines.BASELINES)
+
+
+def positive(value):
+    """A positive finite number (bools are not numbers here)."""
+    return (isinstance(value, (int, float)) and not isinstance(value, bool)
+            and math.isfinite(value) and value > 0)
+
+
+@pytest.fixture(scope='module')
+def quick_report():
+    """``python -m wethair_ros.bench --quick --json --no-node`` (in-process), parsed."""
+    stdout = io.StringIO()
+    with contextlib.redirect_stdout(stdout):
+        assert bench.main(['--quick', '--json', '--no-node']) == 0
+    return json.loads(stdout.getvalue())
+
+
+def test_quick_json_has_every_scene_measure(quick_report):
+    scenes = quick_report['scenes']
+    assert [s['name'] for s in scenes] == list(bench.QUICK_SCENES)
+    assert scenes[0]['strands'] == 2 and scenes[0]['particles_per_strand'] == 9   # figs. 3-4
+    for s in scenes:
+        assert s['strands'] * s['particles_per_strand'] == s['guides']
+        assert s['output_particles'] >= s['guides']
+        assert positive(s['step_ms_median'])
+        assert s['step_ms_p10'] <= s['step_ms_median'] <= s['step_ms_p90']
+        # Every stage of the simulator, named as it names them, each a positive time.
+        assert set(s['stages_ms']) == set(HairSimulator(bench.scalp(3, 4)).stage_ms)
+        assert all(positive(ms) for ms in s['stages_ms'].values())
+        assert set(s['messages_ms']) >= {'point_cloud', 'marker_array', 'rerun_frame'}
+        assert all(positive(ms) for ms in s['messages_ms'].values())
+        # A PointCloud2 of 32 bytes per published particle; one Rerun frame per repetition.
+        assert s['message_bytes']['point_cloud'] == 32 * s['message_bytes']['points']
+        assert s['message_bytes']['rerun_frames'] >= 1
+        assert set(s['baselines_ms']) == set(NAMES)
+        for name, ms in s['baselines_ms'].items():
+            assert positive(ms)
+            assert s['ratios'][name] == pytest.approx(ms / s['step_ms_median'])
+            assert positive(s['ratios'][f'{name}_neighbour_stages'])
+            detail = s['baselines'][name]
+            assert detail['steps'] >= 1 and set(detail['stages_ms']) == set(s['stages_ms'])
+            # The baseline and the simulator, stepped alike from one state, end alike.
+            assert detail['first_step_difference_m'] < 1e-9
+            assert detail['steps_compared'] == detail['warmup_steps'] + detail['steps']
+
+
+def test_quick_json_compares_sampling_and_states_targets(quick_report):
+    av = quick_report['adaptive_vs_uniform']
+    assert av['fine_per_strand'] == 4 * (av['guides_per_strand'] - 1) + 1
+    rows = {v['variant']: v for v in av['variants']}
+    assert set(rows) == {'adaptive', 'uniform_fine', 'guides_only'}
+    for v in rows.values():
+        assert positive(v['step_ms_median']) and positive(v['buffer_bytes'])
+        assert positive(v['max_turn_deg_median'])
+        assert v['max_turn_deg_median'] <= v['max_turn_deg_worst'] <= 180.0
+    # The fine groom really has 4x the segments, and refinement only adds particles.
+    assert rows['uniform_fine']['guides'] == av['strands'] * av['fine_per_strand']
+    assert rows['uniform_fine']['buffer_bytes'] > rows['guides_only']['buffer_bytes']
+    assert rows['adaptive']['output_particles_median'] >= rows['guides_only']['guides']
+    assert rows['guides_only']['output_particles_median'] == rows['guides_only']['guides']
+    assert 'node' not in quick_report            # --no-node
+    machine = quick_report['machine']
+    assert machine['cpu'] and machine['cores'] >= 1
+    for target in quick_report['targets']:
+        assert target['result'] == ('PASS' if target['ok'] else 'FAIL')
+
+
+def test_markdown_has_one_table_per_concern_with_command_and_machine(quick_report):
+    text = bench.markdown(quick_report)
+    for title in ('Simulation step', 'Messages', 'Baselines',
+                  'Adaptive against uniform fine sampling'):
+        section = text.split(f'#### {title}')[1].split('####')[0]
+        assert quick_report['command'] in section
+        assert quick_report['machine']['cpu'] in section
+        assert '|---' in section
+    for s in quick_report['scenes']:
+        assert f"| {s['name']} |" in text
+
+
+def test_targets_pass_and_fail_on_the_issue_limits():
+    scene = {'name': 'scalp_1000x32', 'step_ms_median': 10.0,
+             'messages_ms': {'point_cloud': 1.0, 'marker_array': 4.0},
+             'ratios': {'numpy': 30.0, 'naive_numba': 4.0}}
+    big = {'name': 'scalp_4000x32'}
+    node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 59.5,
+            'rss_mb_max': 420.0, 'warm_first_message_s': None}
+    report = {'scenes': [scene, big], 'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0},
+              'node': node}
+    result = {t['target']: t['ok'] for t in bench.check_targets(report)}
+    assert result == {
+        'step at 1000x32, median ms <= 16.7': True,
+        'step at 1000x32, median ms <= 8 (aim)': False,
+        'PointCloud2 at 1000x32, median ms <= 2': True,
+        'MarkerArray at 1000x32, median ms <= 3': False,
+        'NumPy baseline / step at 1000x32 >= 20': True,
+        'naive numba / step at 1000x32 >= 5': False,
+        'step 4000x32 / step 1000x32 <= 4.5': True,
+        'node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59': True,
+        'node RSS, max MB <= 400': False,
+        'node first message, warm cache, s <= 5': False,      # measured nothing: fails
+    }
+    assert bench.check_targets({'scenes': []}) == []
+
+
+def test_command_line_picks_scenes():
+    args = bench.parse_args(['--strands', '50', '--particles', '8'])
+    scenes = bench.pick_scenes(args)
+    assert list(scenes) == ['scalp_50x8']
+    params, motion = scenes['scalp_50x8']
+    assert (params['groom.strands'], params['groom.particles_per_strand']) == (50, 8)
+    assert params['head.radius'] == 0.1 and params['groom.length'] == 0.25
+    assert params['wetness.initial'] == 1.0 and motion == 'shake'
+    assert list(bench.pick_scenes(bench.parse_args([]))) == list(bench.SCENES)
+    with pytest.raises(SystemExit):
+        bench.pick_scenes(bench.parse_args(['--scenes', 'nowhere']))
+
+
+# --- the baselines compute what the real passes compute ---------------------------------------
+
+@pytest.fixture(scope='module')
+def moving_sim():
+    """A small wet scalp after half a second of head shaking (strands close to each other)."""
+    sim = HairSimulator({'groom.strands': 100, 'groom.particles_per_strand': 12,
+                         'wetness.initial': 1.0, 'rerun.mode': 'none'})
+    motion = shake()
+    for k in range(30):
+        sim.set_head_pose(*motion((k + 1) * DT))
+        sim.step(DT)
+    return sim
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_baseline_density_and_cohesion_equal_the_simulator(moving_sim, name):
+    st = moving_sim.state
+    pipeline = baselines.make_baseline(name, moving_sim)
+    bst = pipeline.state
+    bst.density[:] = 0.0
+    pipeline.neighbours()
+    pipeline.density()
+    # The simulator's density of this very state (computed at the end of its last step).
+    assert np.allclose(bst.density, st.density, rtol=1e-9, atol=0.0)
+    assert np.allclose(bst.density_other, st.density_other, rtol=1e-9, atol=1e-18)
+    assert np.allclose(pipeline.rho_cohesion, moving_sim.density_pass.rho_cohesion,
+                       rtol=1e-9, atol=0.0)
+    rho, rho_other = density_reference(st.x, st.mass, st.strand, 4.0 * st.d0)
+    assert np.allclose(bst.density, rho, rtol=1e-9, atol=0.0)
+    assert rho_other.max() > 0.0          # strands really are near each other
+    # Eq. 1 against the real pass and the brute-force reference on the same state.
+    pipeline.cohesion(-1.0)
+    real = np.zeros_like(st.force)
+    moving_sim.cohesion.run(st, moving_sim.density_pass.rho_cohesion, out=real)
+    p = moving_sim.params
+    force = cohesion_reference(st.x, pipeline.rho_cohesion, st.saturation, st.strand,
+                               st.radius, p['cohesion.h'], reading=p['cohesion.kernel'],
+                               delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
+                               s_mean=p['cohesion.s_mean'])
+    scale = np.abs(force).max()
+    assert scale > 0.0
+    assert np.allclose(bst.force, real, rtol=0.0, atol=1e-9 * scale)
+    assert np.allclose(bst.force, force, rtol=0.0, atol=1e-9 * scale)
+
+
+def overlapping(sim):
+    """Positions of ``sim`` with up to 60 pairs of particles of different strands made to overlap.
+
+    Of each close pair, the second particle is put at ``R / 2`` from the first, in the
+    direction it was (its root is never moved).
+    """
+    st = sim.state
+    p = st.x.copy()
+    i, j = baselines.NumpyPipeline(sim).pairs
+    used = set()
+    for a, b in zip(i, j):
+        if a in used or b in used or st.is_root[b]:
+            continue
+        used.update((a, b))
+        d = p[b] - p[a]
+        p[b] = p[a] + 0.5 * (st.radius[a] + st.radius[b]) * d / np.linalg.norm(d)
+        if len(used) >= 120:
+            break
+    assert len(used) >= 20
+    return p
+
+
+@pytest.mark.parametrize('name', NAMES)
+def test_baseline_separation_and_exchange_equal_the_real_passes(moving_sim, name):
+    st = moving_sim.state
+    pipeline = baselines.make_baseline(name, moving_sim)
+    bst = pipeline.state
+    p = overlapping(moving_sim)
+    rng = np.random.default_rng(1)
+    # Strand separation of the same predicted positions.
+    real = baselines.clone_simulator(moving_sim)
+    expected = p.copy()
+    real.separation.run(expected, real.state)
+    assert np.abs(expected - p).max() > 1e-4            # overlaps were resolved
+    moved = p.copy()
+    pipeline.separate(moved)
+    assert np.allclose(moved, expected, rtol=0.0, atol=1e-12)
+    # Water exchange between the strands touching at p.
+    saturation = rng.uniform(size=st.n)
+    for s in (bst, real.state):
+        s.x[:] = p
+        s.saturation[:] = saturation
+    pipeline.prepare()                                  # the neighbours of the new positions
+    pipeline.exchange(DT, 0.05)
+    cap = real.water.water_capacity
+    real.exchange.run(real.state, DT, 0.05, cap)
+    brute = exchange_across_strands_reference(p, saturation, cap, st.strand, st.radius, 0.05,
+                                              DT)
+    assert np.abs(brute - saturation).max() > 1e-6
+    assert np.allclose(bst.saturation, real.state.saturation, rtol=0.0, atol=1e-12)
+    assert np.allclose(bst.saturation, brute, rtol=0.0, atol=1e-12)
+    assert np.dot(bst.saturation, cap) == pytest.approx(np.dot(saturation, cap), rel=1e-12)
+
+
+def test_baselines_step_exactly_as_the_simulator(moving_sim):
+    real = baselines.clone_simulator(moving_sim)
+    pipelines = [baselines.make_baseline(name, real) for name in NAMES]
+    motion = shake()
+    for k in range(5):
+        pose = motion((real.steps + 1) * DT)
+        for sim in [real] + pipelines:
+            sim.set_head_pose(*pose)
+            sim.step(DT)
+    st = real.state
+    assert np.abs(st.x - moving_sim.state.x).max() > 1e-3      # the head did move the hair
+    assert np.abs(st.force).max() > 0.0                        # cohesion pulled
+    for pipeline in pipelines:
+        b = pipeline.state
+        assert pipeline.steps == real.steps
+        assert set(pipeline.stage_ms) == set(real.stage_ms)
+        assert np.allclose(b.x, st.x, rtol=0.0, atol=1e-9)
+        assert np.allclose(b.v, st.v, rtol=0.0, atol=1e-9)
+        assert np.allclose(b.saturation, st.saturation, rtol=0.0, atol=1e-9)
+        assert np.allclose(b.mass, st.mass, rtol=1e-9, atol=0.0)
+        assert np.allclose(b.density, st.density, rtol=1e-9, atol=0.0)
+        assert np.allclose(b.force, st.force, rtol=0.0, atol=1e-9 * np.abs(st.force).max())
+        assert pipeline.output.count == real.output.count
+        assert np.allclose(pipeline.output.positions, real.output.positions, rtol=0.0,
+                           atol=1e-9)
+
+
+@pytest.mark.slow
+@pytest.mark.ros
+def test_quick_node_measurement(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '93')
+    report = bench.run(bench.parse_args(['--quick', '--node-only']))
+    node = report['node']
+    assert node['exit_code'] == 0
+    for key in ('warm_first_message_s', 'steps_per_second_median', 'points_per_second',
+                'markers_per_second', 'cpu_percent', 'rss_mb_max'):
+        assert positive(node[key]), key
+    # Markers go out every second step, points every step.
+    assert node['markers_per_second'] < node['points_per_second']
