@@ -225,8 +225,10 @@ def main(args=None):
         executor.add_node(node)
         # Wake up now and then: a signal that lands just before the executor waits can be
         # missed by rclpy, which would leave an idle player (use_sim_time, no /clock) asleep.
+        # spin_once, not spin_until_future_complete: in Jazzy the latter adds a done-callback
+        # to the future on every call and never removes it (a leak at 1 kHz).
         while rclpy.ok() and not node.finished.done():
-            executor.spin_until_future_complete(node.finished, timeout_sec=0.25)
+            executor.spin_once(timeout_sec=0.25)
     except (KeyboardInterrupt, ExternalShutdownException):
         # Not the node's logger: its /rosout publisher died with the context.
         rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
