@@ -91,6 +91,8 @@
     cohesion.kernel: "shifted"
     # kernel radius h of eq. 2 [m] range 0.0001 .. 1
     cohesion.h: 0.016
+    # eq. 1's density at most this multiple of the particle's mass (without a cap dense clumps pull ever harder and blow up) range 1 .. 100
+    cohesion.rho_max: 2.0
     # S_mean of eq. 1: pair mean or global mean saturation one of pair | global
     cohesion.s_mean: "pair"
 
@@ -139,7 +141,7 @@
     rerun.url: "rerun+http://127.0.0.1:9876/proxy"
     # address for rerun.mode 'serve' (read-only)
     rerun.bind: "127.0.0.1"
-    # log every n-th step range 1 .. 1000
-    rerun.decimation: 3
+    # log every n-th step (6: 10 frames per second at 60 Hz) range 1 .. 1000
+    rerun.decimation: 6
     # strands logged per frame (evenly picked) range 0 .. 100000
-    rerun.max_strands: 300
+    rerun.max_strands: 200

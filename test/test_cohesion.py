@@ -14,6 +14,7 @@ from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, Strand
                                       exchange_across_strands_reference, kernel_c,
                                       kernel_support, separate_strands_reference)
 from wethair_ros.sim.density import DensityPass
+from wethair_ros.sim.neighbours import CHUNKS
 from wethair_ros.sim.state import HairState
 
 R, H = 0.002, 0.016          # two 1 mm hairs; kernel radius (cohesion.h)
@@ -123,17 +124,18 @@ def cohesion_of(st, reading='shifted', s_mean='pair', u_atten=U_ATTEN, delta=0.0
 
 
 def test_two_soaked_strands_attract_comparably_to_gravity():
+    """At U_atten = 5 (the module docstring's numbers; the default is weaker)."""
     st = two_strands()
     st.saturation[:] = 1.0
     for wet_mass in (1e-4, 2e-4):        # dry mass, and with wetness.mass_gain = 1 at S = 1
         st.mass[:] = wet_mass
-        force, _ = cohesion_of(st)
+        force, _ = cohesion_of(st, u_atten=5.0)
         accel = force / st.mass[:, None]
         middle = slice(8, 24)
         assert np.all(accel[middle, 0] > 0.0)           # strand at -x pulled toward +x
         assert np.all(accel[32:][middle, 0] < 0.0)      # and the other toward -x
         a = accel[middle, 0].mean()
-        assert 1.0 < a < 10.0, a                        # a few m/s^2
+        assert 1.0 < a < 20.0, a                        # comparable to gravity
         np.testing.assert_allclose(accel[:, 1], 0.0, atol=1e-12)     # nothing along y
         np.testing.assert_allclose(accel[middle, 2], 0.0, atol=1e-9 * a)  # nor z mid-strand
 
@@ -168,6 +170,19 @@ def test_dry_pairs_stay_dry_beside_wet_ones():
     force, _ = cohesion_of(st)
     assert np.all(force[:8] == 0.0) and np.all(force[16:24] == 0.0)
     assert np.abs(force[28:32]).max() > 0.0         # wet tip pulls the other strand's tip
+
+
+def test_a_non_finite_particle_pulls_nobody():
+    """A NaN particle (in a small table it shares buckets with real ones) adds nothing."""
+    st, _ = random_cloud(13, n_strands=6, m=4)
+    st.x[1] = (1e6, 0.0, 0.0)                       # far away: pulls nobody
+    far, _ = cohesion_of(st)
+    st.x[1] = np.nan
+    nan, _ = cohesion_of(st)
+    others = np.arange(st.n) != 1
+    assert np.all(np.isfinite(nan[others])) and np.abs(far[others]).max() > 0.0
+    np.testing.assert_allclose(nan[others], far[others], rtol=0.0,
+                               atol=1e-12 * np.abs(far).max())
 
 
 def test_same_strand_pairs_give_no_force():
@@ -244,6 +259,36 @@ def test_separation_matches_brute_force():
     np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
 
 
+def shrink_contact_list(owner, per_chunk):
+    """Give ``owner``'s contact list room for only ``per_chunk`` pairs a chunk."""
+    cl = owner.contacts_list
+    cl.first = np.zeros(per_chunk * CHUNKS, dtype=np.int32)
+    cl.second = np.zeros(per_chunk * CHUNKS, dtype=np.int32)
+
+
+def test_separation_contact_list_overflow_falls_back_to_the_grid():
+    """With a list too small for the contacts, the iterations rebuild a grid each: same result."""
+    st = overlapping_strands(23)
+    listed, overflowing = StrandSeparation(st), StrandSeparation(st)
+    shrink_contact_list(overflowing, 1)
+    p, q = st.x.copy(), st.x.copy()
+    assert listed.run(p, st, iterations=5) == overflowing.run(q, st, iterations=5)
+    assert listed.list_builds >= 1 and overflowing.list_builds == 0
+    np.testing.assert_allclose(p, q, rtol=0.0, atol=1e-12 * R)
+
+
+def test_separation_rebuilds_its_contact_list_after_large_moves():
+    """Deep overlaps move particles by more than half the skin: the list must be remade."""
+    st = overlapping_strands(24)
+    sep = StrandSeparation(st)
+    p = st.x.copy()
+    sep.run(p, st, iterations=40)
+    assert sep.list_builds > 1
+    inv_mass = np.where(st.is_root, 0.0, 1.0 / st.mass)
+    ref = separate_strands_reference(st.x, st.strand, st.radius, inv_mass, 40)
+    np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
+
+
 def test_coincident_particles_are_split():
     st = two_strands(gap=0.0, m=3)                          # the strands coincide
     p = st.x.copy()
@@ -272,6 +317,20 @@ def test_exchange_matches_brute_force():
     WaterExchange(st).run(st, 1 / 60, 2.0)
     np.testing.assert_allclose(st.saturation, ref, rtol=0.0, atol=1e-9)
     assert np.abs(st.saturation - s0).max() > 1e-3           # something did flow
+
+
+def test_exchange_contact_list_overflow_gives_the_same_water():
+    st, rng = random_cloud(33, n_strands=60, spread=0.02)
+    s0 = st.saturation.copy()
+    listed, overflowing = WaterExchange(st), WaterExchange(st)
+    shrink_contact_list(overflowing, 1)
+    listed.run(st, 1 / 60, 2.0)
+    s_listed = st.saturation.copy()
+    st.saturation[:] = s0
+    overflowing.run(st, 1 / 60, 2.0)
+    assert overflowing.contacts_list.found.min() < 0          # the fallback was taken
+    np.testing.assert_allclose(st.saturation, s_listed, rtol=0.0, atol=1e-12)
+    assert np.abs(s_listed - s0).max() > 1e-3
 
 
 def test_exchange_rate_does_not_depend_on_dt():

@@ -608,6 +608,147 @@ def test_serve_on_a_busy_port_reports_once(groom):
     assert len(errors) == 1 and 'cannot listen' in errors[0]
 
 
+# --- recordings made by the node ------------------------------------------------------------
+NODE_DOMAIN = 93
+NODE_PARAMS = {'groom.strands': 80, 'groom.particles_per_strand': 16, 'rate_hz': 30.0,
+               'wetness.initial': 1.0, 'adaptive.enabled': True, 'markers.decimation': 0,
+               'points.decimation': 1, 'rerun.mode': 'file', 'rerun.decimation': 2,
+               'rerun.max_strands': 1000}
+
+
+def shaking_pose(t):
+    """A 2 Hz, 40 degree shake: wet strands bend and get refined particles."""
+    from geometry_msgs.msg import PoseStamped
+    from wethair_ros.sim.transforms import quat_from_axis_angle
+    msg = PoseStamped()
+    msg.header.frame_id = 'world'
+    q = quat_from_axis_angle([0.0, 0.0, 1.0], np.radians(40.0) * np.sin(2 * np.pi * 2.0 * t))
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = map(float, q)
+    return msg
+
+
+def run_node(params, clouds_wanted=30, timeout=60.0, sig=signal.SIGINT):
+    """Start the node, shake its head, collect ``hair/points`` until ``clouds_wanted``
+    arrived, then stop it with ``sig``: (exit code, node output, guide xyz bytes -> count of
+    each cloud received)."""
+    from ros_helpers import NodeProcess, Probe
+    from sensor_msgs.msg import PointCloud2
+    from rclpy.qos import qos_profile_sensor_data
+    from wethair_ros.messages import decode_point_cloud
+    proc = NodeProcess(NODE_DOMAIN, params)
+    probe = None
+    clouds = {}
+    try:
+        proc.wait_ready(timeout)
+        probe = Probe(NODE_DOMAIN, 'rerun_probe')
+
+        def on_cloud(msg):
+            points = decode_point_cloud(msg)
+            guides = points[points['refined'] == 0]
+            xyz = np.stack([guides['x'], guides['y'], guides['z']], axis=1)
+            clouds[np.ascontiguousarray(xyz, dtype=np.float32).tobytes()] = (
+                msg.width, int(np.count_nonzero(points['refined'])))
+
+        probe.node.create_subscription(PointCloud2, 'hair/points', on_cloud, 50)
+        poses = probe.node.create_publisher(type(shaking_pose(0.0)), 'head_pose',
+                                            qos_profile_sensor_data)
+        t0 = time.monotonic()
+        deadline = t0 + timeout
+        while len(clouds) < clouds_wanted and time.monotonic() < deadline:
+            poses.publish(shaking_pose(time.monotonic() - t0))
+            probe.spin_for(0.02)
+    finally:
+        if probe is not None:
+            probe.close()
+        code = proc.stop(sig)
+    return code, proc.output(), clouds
+
+
+@pytest.fixture(scope='module')
+def node_recording(tmp_path_factory):
+    """A wet, shaking node recording at rerun.decimation 2, stopped by SIGINT."""
+    path = tmp_path_factory.mktemp('node') / 'node.rrd'
+    code, output, clouds = run_node({**NODE_PARAMS, 'rerun.path': str(path)})
+    return path, code, output, clouds
+
+
+def test_the_node_recording_verifies_after_sigint(node_recording):
+    path, code, output, _ = node_recording
+    assert code == 0, output
+    assert 'Rerun: file' in output and 'Rerun logging is off' not in output
+    result = rerun_verify(path)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_node_recording_has_the_entities_and_every_second_step(node_recording):
+    path, _, output, _ = node_recording
+    entities = read_recording(path)
+    archetypes = {'/world': ('static', 'ViewCoordinates:xyz'),
+                  '/world/head': ('temporal', 'Transform3D:quaternion'),
+                  '/world/head/shape': ('static', 'Ellipsoids3D:half_sizes'),
+                  '/world/hair/strands': ('temporal', 'LineStrips3D:strips'),
+                  '/world/hair/guides': ('temporal', 'Points3D:positions'),
+                  '/world/hair/refined': ('temporal', 'Points3D:positions'),
+                  '/stats/particles/total': ('temporal', 'Scalars:scalars'),
+                  '/stats/particles/refined': ('temporal', 'Scalars:scalars'),
+                  '/stats/saturation/mean': ('temporal', 'Scalars:scalars'),
+                  '/stats/drips': ('temporal', 'Scalars:scalars')}
+    for stage in ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive',
+                  'total'):
+        archetypes[f'/stats/step_ms/{stage}'] = ('temporal', 'Scalars:scalars')
+    archetypes['/legend'] = ('static', 'TextDocument:text')
+    for entity, (kind, field) in archetypes.items():
+        assert entity in entities, entity
+        assert field in entities[entity][kind][0].schema.names, entity
+    # The simulator's own particle counts are not logged a second time beside them.
+    assert not {'/stats/particles', '/stats/refined', '/stats/guides'} & set(entities)
+    steps = column(entities['/world/hair/guides']['temporal'], 'step').to_numpy()
+    # The first step is logged, then every rerun.decimation-th, up to the last before SIGINT.
+    summary = [line for line in output.splitlines() if ' steps, ' in line][-1]
+    last_step = int(summary.split(' steps, ')[0].split()[-1])
+    assert steps.tolist() == list(range(1, last_step + 1, 2))
+    assert steps.size >= 15
+    for timeline in ('sim_time', 'ros_time'):
+        assert np.all(np.diff(column(entities['/world/hair/guides']['temporal'], timeline)
+                              .cast('int64').to_numpy()) > 0)
+
+
+def test_the_node_logs_the_points_it_publishes(node_recording):
+    path, _, _, clouds = node_recording
+    entities = read_recording(path)
+    guides = column(entities['/world/hair/guides']['temporal'], 'Points3D:positions')
+    refined = column(entities['/world/hair/refined']['temporal'], 'Points3D:positions')
+    total = scalars(entities['/stats/particles/total']['temporal'])
+    n_guides, n_refined = list_lengths(guides), list_lengths(refined)
+    assert np.all(n_guides == NODE_PARAMS['groom.strands'] * NODE_PARAMS[
+        'groom.particles_per_strand'])
+    assert np.array_equal(n_guides + n_refined, total)
+    # Each logged frame is identified among the published clouds by its guide positions (the
+    # same float32 numbers); guides + refined logged = the width of that cloud.
+    matched = []
+    offsets = np.cumsum(n_guides) - n_guides
+    xyz = vectors(guides).astype(np.float32)
+    for frame, (start, count) in enumerate(zip(offsets, n_guides)):
+        published = clouds.get(np.ascontiguousarray(xyz[start:start + count]).tobytes())
+        if published is not None:
+            matched.append((frame, published))
+    assert len(matched) >= 10, f'{len(matched)} of {len(offsets)} logged frames published'
+    for frame, (width, refined_count) in matched:
+        assert (n_guides[frame] + n_refined[frame], n_refined[frame]) == (width, refined_count)
+    assert max(n_refined[f] for f, _ in matched) > 0     # the wet shake refines
+
+
+def test_an_unwritable_rerun_path_does_not_stop_the_node(tmp_path):
+    bad = str(tmp_path / 'no_such_dir' / 'x.rrd')
+    code, output, clouds = run_node({**NODE_PARAMS, 'rerun.path': bad}, clouds_wanted=10)
+    assert code == 0, output
+    errors = [line for line in output.splitlines() if 'Rerun logging is off' in line]
+    assert len(errors) == 1 and bad in errors[0]
+    assert len(clouds) >= 10                              # publishing went on
+    assert not (tmp_path / 'no_such_dir').exists()
+
+
 # --- long runs --------------------------------------------------------------------------------
 def rss_mb():
     with open('/proc/self/status') as f:
@@ -628,11 +769,14 @@ def test_file_mode_streams_to_disk_without_growing_memory(tmp_path):
         groom.positions[:] = base + 1e-3 * np.sin(step / 20.0)
         logger.log_frame(*frame_args(step, groom))
         if step % 1000 == 999:
+            # Faster than real time the writer lags behind (bounded by Rerun's bytes in
+            # flight); flushing measures what stays in memory, not what is queued.
+            logger.flush()
             rss.append(rss_mb())
             size.append(path.stat().st_size / 1e6)
     logger.close()
-    assert size[-1] - size[0] > 300.0          # 2000 frames went to disk ...
-    assert rss[-1] - rss[0] < 60.0             # ... not into memory
+    assert size[-1] - size[0] > 500.0          # 2000 frames (~0.55 GB) went to disk ...
+    assert rss[-1] - rss[0] < 40.0             # ... not into memory
 
 
 # --- the demo recording of the visual check ---------------------------------------------------

@@ -112,6 +112,8 @@ PARAMETERS = (
     P('cohesion.kernel', 'shifted', 'reading of the kernel C(r) of eq. 2',
       choices=('shifted', 'remapped', 'literal')),
     P('cohesion.h', 0.016, 'kernel radius h of eq. 2', (1e-4, 1.0), unit='m'),
+    P('cohesion.rho_max', 2.0, "eq. 1's density at most this multiple of the particle's mass "
+      '(without a cap dense clumps pull ever harder and blow up)', (1.0, 100.0)),
     P('cohesion.s_mean', 'pair', 'S_mean of eq. 1: pair mean or global mean saturation',
       choices=('pair', 'global')),
     P('collision.strands', True, 'keep particles of different strands at least R apart'),
@@ -147,8 +149,8 @@ PARAMETERS = (
     P('rerun.url', 'rerun+http://127.0.0.1:9876/proxy', "viewer for rerun.mode 'connect'",
       read_only=True),
     P('rerun.bind', '127.0.0.1', "address for rerun.mode 'serve'", read_only=True),
-    P('rerun.decimation', 3, 'log every n-th step', (1, 1000)),
-    P('rerun.max_strands', 300, 'strands logged per frame (evenly picked)', (0, 100000)),
+    P('rerun.decimation', 6, 'log every n-th step (6: 10 frames per second at 60 Hz)', (1, 1000)),
+    P('rerun.max_strands', 200, 'strands logged per frame (evenly picked)', (0, 100000)),
 )
 del P
 

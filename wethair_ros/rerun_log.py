@@ -16,6 +16,7 @@ keeps running. Any later failure inside Rerun does the same.
 
 Entities (REP-103: metres, right-handed, Z up, declared by ``ViewCoordinates`` on ``world``)::
 
+    legend                    TextDocument, what the colours mean (static)
     world                     ViewCoordinates RIGHT_HAND_Z_UP (static)
     world/head                Transform3D from the head pose, TransformAxes3D (static)
     world/head/shape          Ellipsoids3D, the collision ellipsoid (static)
@@ -27,7 +28,8 @@ Entities (REP-103: metres, right-handed, Z up, declared by ``ViewCoordinates`` o
     stats/particles/refined   Scalars, refined particles
     stats/saturation/mean     Scalars, mean guide saturation
     stats/drips               Scalars, as given by the caller
-    stats/<other>             Scalars, any other number in the ``stats`` dict
+    stats/<other>             Scalars, any other number in the ``stats`` dict (not the
+                              particle counts, which come from the output)
 
 Timelines: ``step`` (sequence), ``sim_time`` (duration, s), ``ros_time`` (timestamp, ns).
 
@@ -38,6 +40,7 @@ curve stays unbroken. With smooth wetness this costs a few extra vertices per st
 """
 
 import atexit
+import datetime
 import logging
 import math
 import os
@@ -56,10 +59,27 @@ APPLICATION_ID = 'wethair_ros'
 GUIDE_COLOUR = (255, 220, 0)      # yellow, as the paper's figures draw guide particles
 REFINED_COLOUR = (230, 30, 30)    # red, as the paper's figures draw refined particles
 HEAD_COLOUR = (105, 105, 112)     # mannequin grey: pale, blue, yellow and red all stand out
-GUIDE_RADIUS_SCALE = 1.4          # guide beads a little thicker than the strand line ...
+GUIDE_RADIUS_SCALE = 1.15         # guide beads just thicker than the strand line ...
 REFINED_RADIUS_SCALE = 1.9        # ... refined ones more, so the few red ones show
 COLOUR_LEVELS = 16                # saturation bands along a strand
 SERVER_MEMORY_LIMIT = '512MiB'    # serve mode: oldest data dropped beyond this
+# File mode batches into few, large chunks: nobody waits for the data, and the file sink keeps
+# a small index entry per chunk in memory (for the footer) until close, so fewer chunks keep
+# memory flat over long recordings. Live modes keep Rerun's low-latency defaults.
+FILE_BATCH_TICK_S = 2.0
+FILE_BATCH_BYTES = 16 * 2**20
+# What the colours mean, shown beside the 3D view (Markdown).
+LEGEND = """**Wet hair** (metres, Z up)
+
+* strands: **pale** = dry → **blue** = soaked (saturation along each strand)
+* **yellow** beads: guide particles
+* **red** beads: refined (Bezier) particles where wet strands bend
+* grey: the head's collision shape
+"""
+# Keys of a ``stats`` dict (``HairSimulator.stats()``) that are logged under their own entity or
+# are already counted from the output (particles = guides + refined): not again as stats/<key>.
+LOGGED_STATS = frozenset(('stage_ms', 'step_ms', 'drips', 'saturation_mean', 'particles',
+                          'refined', 'guides'))
 # Distinct, colour-blind friendly series colours (Okabe-Ito), assigned in order of appearance.
 SERIES_COLOURS = ((0, 114, 178), (230, 159, 0), (0, 158, 115), (204, 121, 167),
                   (86, 180, 233), (213, 94, 0), (240, 228, 66), (200, 200, 200))
@@ -197,7 +217,13 @@ class RerunLogger:
             return
         self._rr = _rerun()
         blueprint = default_blueprint(head_radius, head_center)
-        self._rec = self._rr.RecordingStream(application_id=application_id)
+        batcher = None
+        if mode == 'file':
+            batcher = self._rr.ChunkBatcherConfig(
+                flush_tick=datetime.timedelta(seconds=FILE_BATCH_TICK_S),
+                flush_num_bytes=FILE_BATCH_BYTES)
+        self._rec = self._rr.RecordingStream(application_id=application_id,
+                                             batcher_config=batcher)
         try:
             error = self._open_sink(path, url, bind, port, blueprint)
         except Exception as exc:   # Rerun raises RuntimeError, ValueError, OSError ...
@@ -205,6 +231,8 @@ class RerunLogger:
         if error is not None:
             self._fail(f"rerun mode '{mode}': {error}; Rerun logging is off")
             return
+        self._rec.log('legend', self._rr.TextDocument(
+            LEGEND, media_type=self._rr.MediaType.MARKDOWN), static=True)
         self._rec.log('world', self._rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         # Axes poke out of the head so its orientation (nod, shake) reads at a glance.
         self._rec.log('world/head', self._rr.TransformAxes3D(1.3 * head_radius), static=True)
@@ -347,10 +375,12 @@ class RerunLogger:
             drawn = is_picked[output.strand]
         refined = output.refined.astype(bool)
         rec.log('world/hair/guides', rr.Points3D(
-            positions[drawn & ~refined], radii=GUIDE_RADIUS_SCALE * self.hair_radius,
+            np.asarray(positions[drawn & ~refined], dtype=np.float32),   # half of float64
+            radii=GUIDE_RADIUS_SCALE * self.hair_radius,
             colors=GUIDE_COLOUR))
         rec.log('world/hair/refined', rr.Points3D(
-            positions[drawn & refined], radii=REFINED_RADIUS_SCALE * self.hair_radius,
+            np.asarray(positions[drawn & refined], dtype=np.float32),
+            radii=REFINED_RADIUS_SCALE * self.hair_radius,
             colors=REFINED_COLOUR))
 
     def _log_stats(self, output, stats):
@@ -368,7 +398,7 @@ class RerunLogger:
         if stats.get('drips') is not None:
             self._scalar('stats/drips', stats['drips'], 'drips')
         for key, value in stats.items():
-            if key in ('stage_ms', 'step_ms', 'drips', 'saturation_mean'):
+            if key in LOGGED_STATS:
                 continue
             if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
                 self._scalar(f'stats/{key}', value, key.replace('_', ' '))
@@ -382,6 +412,23 @@ class RerunLogger:
         value = float(value)
         if math.isfinite(value):
             rec.log(entity, rr.Scalars(value))
+
+    def flush(self, timeout_sec=5.0):
+        """Wait until everything logged so far has reached the sink (the file, the viewer).
+
+        Returns False if it did not within ``timeout_sec`` (a slow disk or viewer: logging goes
+        on) or if the logger is off; any other error turns logging off, as in ``log_frame``.
+        """
+        if self._rec is None:
+            return False
+        try:
+            self._rec.flush(timeout_sec=timeout_sec)
+        except Exception as exc:
+            if 'time' in str(exc).lower():     # Rerun's "timed out" / "timeout"
+                return False
+            self._fail(f'rerun: flushing failed ({exc}); Rerun logging is off', True)
+            return False
+        return True
 
     # --- shutdown -----------------------------------------------------------------------------
     def close(self, timeout_sec=5.0):
@@ -428,11 +475,13 @@ def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
         eye_controls=rrb.EyeControls3D(kind=rrb.Eye3DKind.Orbital, position=eye,
                                        look_target=target, eye_up=[0.0, 0.0, 1.0]),
         line_grid=rrb.LineGrid3D(visible=True, spacing=0.1))
-    plots = rrb.Vertical(   # wetness first: it is what the simulation is about
+    plots = rrb.Vertical(   # the legend, then wetness: it is what the simulation is about
+        rrb.TextDocumentView(origin='/legend', name='legend'),
         rrb.TimeSeriesView(origin='/stats/saturation', name='mean saturation'),
         rrb.TimeSeriesView(origin='/stats/drips', name='drips'),
         rrb.TimeSeriesView(origin='/stats/particles', name='particles'),
         rrb.TimeSeriesView(origin='/stats/step_ms', name='step time per stage (ms)'),
+        row_shares=[1.3, 1, 1, 1, 1.3],
     )
     return rrb.Blueprint(
         rrb.Horizontal(plots, view3d, column_shares=[2, 3]),

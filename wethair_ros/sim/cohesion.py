@@ -51,7 +51,9 @@ reading repels at short range, so particles of different strands closer than ``R
 apart on the predicted positions, before the follow-the-leader pass. Jacobi iterations with
 averaging: each particle moves by the mean of its pair corrections, a pair's correction split
 by inverse mass (roots have none), so a pair alone is resolved in one iteration and the pair's
-mass centre stays put.
+mass centre stays put. The pairs within ``R + skin`` are listed once per ``run``
+(``ContactList``) and the iterations go over the list, remade only when a particle has moved
+more than half the skin (so it stays exact).
 
 Water exchange (``WaterExchange.run``, the brief's ``exchange_across_strands``): touching
 particles of different strands (closer than ``contact * R``) swap water, ``q_ij = k_ij c_ij
@@ -60,6 +62,11 @@ particles of different strands (closer than ``contact * R``) swap water, ``q_ij 
 n_j))`` with ``n`` the contact counts: an isolated pair relaxes as ``exp(-rate t)`` whatever
 ``dt``; the cap keeps every new ``S_i`` a convex combination of old saturations, so ``S`` stays
 in [0, 1] for any rate. What i loses j gains, exactly: total water is conserved to round-off.
+One grid traversal lists the touching pairs; counts and fluxes then go over the list.
+
+Eq. 1 and eq. 3 (``density``) visit each pair once, from the particle first in the grid's
+sorted order, and add the term to both particles, into one accumulator row per slice
+(``neighbours.SLICES``) so that threads never write the same memory.
 """
 
 import math
@@ -212,13 +219,16 @@ def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rh
             a = 2.0 * a - 1.0 / 64.0 if u <= 0.5 else a
             s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
             pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != s_strand[k])
-            f = -scale * s * (s_rho[k] * s_rho[kk]) * (norm * a) / r if pull else 0.0
-            fx += f * dx
-            fy += f * dy
-            fz += f * dz
-            acc_x[kk] -= f * dx
-            acc_y[kk] -= f * dy
-            acc_z[kk] -= f * dz
+            f = -scale * s * (s_rho[k] * s_rho[kk]) * (norm * a) / r
+            gx = f * dx if pull else 0.0          # selected, so a NaN partner adds nothing
+            gy = f * dy if pull else 0.0
+            gz = f * dz if pull else 0.0
+            fx += gx
+            fy += gy
+            fz += gz
+            acc_x[kk] -= gx
+            acc_y[kk] -= gy
+            acc_z[kk] -= gz
     return fx, fy, fz
 
 

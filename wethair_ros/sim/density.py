@@ -12,6 +12,8 @@ Two fields are filled in one pass:
 * ``density_other``: the same sum over particles of *other* strands only (no self term), the
   part that measures how much hair is around (METHOD.md §2; used by the refinement test).
 
+Each pair ``i, j`` is evaluated once and ``W`` (symmetric) added to both sums.
+
 And, for eq. 1, ``rho_cohesion = density / g``: eq. 3 divided by a dimensionless kernel sum
 ``g_i = sum_j W(rest_j - rest_i, h)`` of the rest shape, so ``rho_cohesion`` is a mass (kg, as
 eq. 3's density is) equal to ``m_i`` in the reference configuration and growing in proportion
@@ -30,8 +32,8 @@ as hair gathers around the particle. ``reference`` picks the configuration:
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (FASTMATH, SpatialHash, cell_runs, chunk_range, gather_sorted,
-                         grid_cell)
+from .neighbours import (FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
+                         gather_sorted, grid_cell, sum_slices)
 
 SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 27 cubes
 REFERENCES = ('rest', 'isolated')
@@ -39,43 +41,56 @@ REFERENCES = ('rest', 'isolated')
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, h,
-                   sorted_mass, sorted_strand, lo_runs, hi_runs, density, density_other):
-    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``).
+                   sorted_mass, sorted_strand, lo_runs, hi_runs, acc, acc_other):
+    """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``), self terms aside.
 
-    Mass and strand are given in the grid's sorted order. Parallel over particles, each
-    writing only its own entries of ``density`` and ``density_other`` (no races).
+    Mass and strand are given in the grid's sorted order. Each pair is evaluated once, from
+    the particle that comes first in the sorted order (every run starts after it), and its
+    term ``W`` is added to both particles: into row ``c`` of ``acc`` (all neighbours) and
+    ``acc_other`` (other strands) for slice ``c``, so slices never write the same memory.
+    ``sum_slices`` adds the rows up.
     """
     inv_h2 = 1.0 / (h * h)
-    chunks = lo_runs.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
+    slices = acc.shape[0]
+    for c in prange(slices):
+        rho_acc = acc[c]
+        other_acc = acc_other[c]
+        rho_acc[:n] = 0.0
+        other_acc[:n] = 0.0
         lo = lo_runs[c]
         hi = hi_runs[c]
-        runs = 0
-        last = (np.int64(0), np.int64(0), np.int64(0))
-        for k in range(k0, k1):
-            xi = sx[k]
-            yi = sy[k]
-            zi = sz[k]
-            cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
-            if k == k0 or cell != last:   # sorted order: runs of particles share a cell
-                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
-                last = cell
-            si = sorted_strand[k]
-            rho = 0.0
-            rho_other = 0.0
-            for t in range(runs):
-                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-                    dx = sx[kk] - xi
-                    dy = sy[kk] - yi
-                    dz = sz[kk] - zi
-                    f = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_h2
-                    w = sorted_mass[kk] * f if f > 0.0 else 0.0   # NaN distance: 0
-                    rho += w
-                    rho_other += w if sorted_strand[kk] != si else 0.0
-            i = entries[k]
-            density[i] = rho
-            density_other[i] = rho_other
+        for chunk in range(c, lo_runs.shape[0], slices):
+            k0, k1 = chunk_range(chunk, n, lo_runs.shape[0])
+            runs = 0
+            last = (np.int64(0), np.int64(0), np.int64(0))
+            for k in range(k0, k1):
+                xi = sx[k]
+                yi = sy[k]
+                zi = sz[k]
+                cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
+                if k == k0 or cell != last:   # sorted order: runs of particles share a cell
+                    runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo,
+                                     hi)
+                    last = cell
+                si = sorted_strand[k]
+                mi = sorted_mass[k]
+                rho = 0.0
+                rho_other = 0.0
+                for t in range(runs):
+                    start = max(lo[t], k + 1)
+                    for kk in range(np.uint64(start), np.uint64(max(hi[t], start))):
+                        dx = sx[kk] - xi
+                        dy = sy[kk] - yi
+                        dz = sz[kk] - zi
+                        f = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_h2
+                        w = f if f > 0.0 else 0.0          # NaN distance: 0
+                        w_other = w if sorted_strand[kk] != si else 0.0
+                        rho += sorted_mass[kk] * w
+                        rho_other += sorted_mass[kk] * w_other
+                        rho_acc[kk] += mi * w
+                        other_acc[kk] += mi * w_other
+                rho_acc[k] += rho
+                other_acc[k] += rho_other
 
 
 def kernel_w(r2, h):
@@ -122,6 +137,9 @@ class DensityPass:
         self.sorted_mass = np.zeros(state.n)
         self.sorted_strand = np.zeros(state.n, dtype=np.int32)
         self.kernel_sum = np.zeros(state.n)     # g: rest-shape kernel sum, dimensionless
+        self.acc = np.zeros((SLICES, state.n))  # per-slice pair sums (see density_kernel)
+        self.acc_other = np.zeros((SLICES, state.n))
+        self.no_self = np.zeros(state.n)        # density_other has no self term
         self.set_support(state, h)
 
     def set_support(self, state, h):
@@ -141,8 +159,10 @@ class DensityPass:
         gather_sorted(grid.entries, n, strand, self.sorted_strand)
         density_kernel(n, grid.cell_start, grid.entries, grid.sx, grid.sy, grid.sz,
                        grid.inv_cell, grid.inv_slab, grid.slabs, grid.mask, self.h,
-                       self.sorted_mass, self.sorted_strand, grid.lo, grid.hi, density,
-                       density_other)
+                       self.sorted_mass, self.sorted_strand, grid.lo, grid.hi, self.acc,
+                       self.acc_other)
+        sum_slices(n, grid.entries, self.acc, density, self.sorted_mass)   # + m_i W(0)
+        sum_slices(n, grid.entries, self.acc_other, density_other, self.no_self)
 
     def run(self, state, grid=None):
         """Build the grid on ``state.x`` and evaluate eq. 3.

@@ -30,6 +30,7 @@ consecutive particles share a cell and reuse the gathered runs)::
             j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
 """
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -44,6 +45,9 @@ CELL_LIMIT = 1e15
 # owns one row of run scratch and caches the runs of its current cell.
 CHUNKS = 64
 MAX_RUNS = 18          # 9 columns, each split in two where its run wraps around the table
+# Kernels that visit each pair once add to both particles, into one accumulator row per
+# slice; slice c takes chunks c, c + SLICES, ... (interleaved, for balance). One a thread.
+SLICES = max(1, min(CHUNKS, numba.config.NUMBA_NUM_THREADS))
 # Fast-math without 'nnan'/'ninf': sums may be reassociated (vectorised), but a NaN distance
 # still compares false, so a NaN particle cannot poison its neighbours.
 FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}
@@ -183,6 +187,16 @@ def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
 def chunk_range(c, n, chunks):
     """Sorted indices ``[k0, k1)`` of chunk ``c`` of ``chunks``."""
     return c * n // chunks, (c + 1) * n // chunks
+
+
+@njit(cache=True, parallel=True)
+def sum_slices(n, entries, acc, out, add):
+    """``out[entries[k]] = add[k] + sum_c acc[c, k]``: per-slice sums back in id order."""
+    for k in prange(n):
+        total = add[k]
+        for c in range(acc.shape[0]):
+            total += acc[c, k]
+        out[entries[k]] = total
 
 
 @njit(cache=True)

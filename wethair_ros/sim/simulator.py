@@ -44,6 +44,7 @@ class HairSimulator:
         self._damping = np.empty(n)
         self._bad = np.zeros(s, dtype=np.bool_)
         self._finite = np.zeros(n, dtype=np.bool_)
+        self._rho = np.zeros(n)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
         self.step_ms = 0.0
         self.steps = 0
@@ -150,7 +151,11 @@ class HairSimulator:
         """Eq. 1 into ``state.force``; nothing to do (and zero force) while all hair is dry."""
         st = self.state
         if self.params['cohesion.enabled'] and st.saturation.max() > 0.0:
-            self.cohesion.run(st, self.density_pass.rho_cohesion)
+            # rho of eq. 1, capped: it grows as hair gathers, and uncapped that feedback lets a
+            # dense clump pull ever harder until it blows up (1,000 strands: 90x the mass).
+            np.multiply(st.mass, self.params['cohesion.rho_max'], out=self._rho)
+            np.minimum(self.density_pass.rho_cohesion, self._rho, out=self._rho)
+            self.cohesion.run(st, self._rho)
         else:
             st.force[:] = 0.0
 
