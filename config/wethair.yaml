@@ -5,7 +5,7 @@
   ros__parameters:
 
     # simulation steps per second (wall clock) [Hz] range 1 .. 1000
-    rate_hz: 60.0
+    rate_hz: 30.0
     # DFTL substeps per simulation step range 1 .. 32
     substeps: 2
     # frame of every published message and of the head pose
@@ -38,7 +38,7 @@
     # up axis of groom.file (y: converted to REP-103 Z up) one of z | y (read-only)
     groom.file_up_axis: "z"
     # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
-    groom.strands: 1000
+    groom.strands: 300
     # guide particles per strand (root included) range 3 .. 256 (read-only)
     groom.particles_per_strand: 32
     # strand length [m] range 0.005 .. 5 (read-only)
@@ -141,7 +141,7 @@
     rerun.url: "rerun+http://127.0.0.1:9876/proxy"
     # address for rerun.mode 'serve' (read-only)
     rerun.bind: "127.0.0.1"
-    # log every n-th step (6: 10 frames per second at 60 Hz) range 1 .. 1000
+    # log every n-th step (6: 5 frames per second at 30 Hz) range 1 .. 1000
     rerun.decimation: 6
     # strands logged per frame (evenly picked) range 0 .. 100000
     rerun.max_strands: 200

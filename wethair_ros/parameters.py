@@ -48,7 +48,7 @@ class Param:
 P = Param
 PARAMETERS = (
     # --- node loop -------------------------------------------------------------------------
-    P('rate_hz', 60.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
+    P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
     P('substeps', 2, 'DFTL substeps per simulation step', (1, 32)),
     P('frame_id', 'world', 'frame of every published message and of the head pose'),
     P('points.decimation', 1, 'publish hair/points every n-th step (0 = never)', (0, 1000)),
@@ -70,7 +70,7 @@ PARAMETERS = (
       (1e-6, 1e3), read_only=True),
     P('groom.file_up_axis', 'z', 'up axis of groom.file (y: converted to REP-103 Z up)',
       choices=('z', 'y'), read_only=True),
-    P('groom.strands', 1000, 'guide strands on the scalp cap (file: at most this many)',
+    P('groom.strands', 300, 'guide strands on the scalp cap (file: at most this many)',
       (1, 100000), read_only=True),
     P('groom.particles_per_strand', 32, 'guide particles per strand (root included)', (3, 256),
       read_only=True),
@@ -149,7 +149,7 @@ PARAMETERS = (
     P('rerun.url', 'rerun+http://127.0.0.1:9876/proxy', "viewer for rerun.mode 'connect'",
       read_only=True),
     P('rerun.bind', '127.0.0.1', "address for rerun.mode 'serve'", read_only=True),
-    P('rerun.decimation', 6, 'log every n-th step (6: 10 frames per second at 60 Hz)', (1, 1000)),
+    P('rerun.decimation', 6, 'log every n-th step (6: 5 frames per second at 30 Hz)', (1, 1000)),
     P('rerun.max_strands', 200, 'strands logged per frame (evenly picked)', (0, 100000)),
 )
 del P
