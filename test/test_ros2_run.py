@@ -14,6 +14,7 @@ import pytest
 from sensor_msgs.msg import PointCloud2
 
 from ros_helpers import Probe, REPO, ros_env
+from wethair_ros import parameters
 
 pytestmark = pytest.mark.ros
 DOMAIN = 72
@@ -76,7 +77,8 @@ def test_installed_node_runs_publishes_and_stops_cleanly(workspace, tmp_path):
         probe.node.create_subscription(PointCloud2, '/hair/points', got.append, 1)
         assert probe.spin_until(lambda: len(got) >= 3, timeout=180.0), \
             (tmp_path / 'node.log').read_text()
-        assert got[-1].width >= 1000 * 32
+        defaults = parameters.defaults()   # the shipped wethair.yaml sets every default
+        assert got[-1].width >= defaults['groom.strands'] * defaults['groom.particles_per_strand']
     finally:
         probe.close()
         time.sleep(0.2)
