@@ -39,7 +39,7 @@ from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim.hairfile import HairFileError
 from wethair_ros.sim.head import checked_pose, PoseError
-from wethair_ros.sim.simulator import HairSimulator
+from wethair_ros.sim.simulator import compile_kernels, HairSimulator
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
@@ -145,7 +145,8 @@ class WetHairNode(Node):
                               "file") from None
         except (OSError, ValueError) as e:   # a groom that cannot be built
             raise ConfigError(str(e)) from None
-        self.sim.step(1.0 / self.config['rate_hz'])    # compiles every kernel of the step
+        compile_kernels(self.config)
+        self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
         self.sim.reset()
         self.sim.steps, self.sim.sim_time = 0, 0.0
         self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
