@@ -25,7 +25,6 @@ import argparse
 import json
 import os
 import pathlib
-import signal
 import subprocess
 import sys
 import tempfile
@@ -47,6 +46,7 @@ from std_msgs.msg import Float32  # noqa: E402
 
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.messages import decode_point_cloud  # noqa: E402
+from wethair_ros.processes import stop_process  # noqa: E402
 from wethair_ros.sim.groom import from_params as groom_from_params  # noqa: E402
 from wethair_ros.sim.transforms import quat_from_axis_angle  # noqa: E402
 
@@ -133,14 +133,7 @@ def rss_mib(pid):
 
 def stop(proc, timeout=60.0):
     """SIGINT, then the exit code (None if it had to be killed)."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait()
-        return None
+    return stop_process(proc, timeout)
 
 
 def head_pose(t):

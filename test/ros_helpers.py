@@ -11,6 +11,8 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from wethair_ros.processes import stop_process
+
 REPO = pathlib.Path(__file__).resolve().parent.parent
 
 
@@ -66,14 +68,10 @@ class NodeProcess:
 
     def stop(self, sig=signal.SIGINT, timeout=30.0):
         """Send ``sig`` and return the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(sig)
-        try:
-            return self.proc.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            self.proc.wait()
-            raise
+        code = stop_process(self.proc, timeout, sig)
+        if code is None:
+            raise subprocess.TimeoutExpired(self.proc.args, timeout)
+        return code
 
 
 class Probe:

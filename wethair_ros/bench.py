@@ -41,7 +41,6 @@ import os
 import pathlib
 import platform
 import shutil
-import signal
 import subprocess
 import sys
 import tempfile
@@ -51,6 +50,7 @@ import tracemalloc
 import numpy as np
 
 from . import baselines
+from .processes import stop_process
 from .sim.adaptive import max_turn_angle
 from .sim.motion import circle, shake
 from .sim.simulator import HairSimulator
@@ -479,13 +479,7 @@ class NodeRun:
 
     def stop(self):
         """SIGINT, then wait (kill after 30 s); returns the exit code."""
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-        try:
-            code = self.proc.wait(30.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            code = self.proc.wait()
+        code = stop_process(self.proc, 30.0)
         self.log.close()
         return code
 
@@ -587,13 +581,7 @@ def _start_player(probe, domain_id, tmpdir):
 
 
 def _stop_player(player):
-    if player.poll() is None:
-        player.send_signal(signal.SIGINT)
-    try:
-        player.wait(15.0)
-    except subprocess.TimeoutExpired:
-        player.kill()
-        player.wait()
+    stop_process(player, 15.0)
 
 
 def _measure_running(run, probe, seconds):

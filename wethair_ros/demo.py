@@ -10,11 +10,12 @@ import argparse
 import os
 import pathlib
 import re
-import signal
 import subprocess
 import sys
 import tempfile
 import time
+
+from wethair_ros.processes import stop_process
 
 
 def _ros_env():
@@ -24,16 +25,6 @@ def _ros_env():
     env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_demo_log_'))
     env['PYTHONUNBUFFERED'] = '1'
     return env
-
-
-def _stop(proc, timeout=20.0):
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        return proc.wait(timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        return proc.wait()
 
 
 def main(argv=None):
@@ -74,8 +65,8 @@ def main(argv=None):
         while time.monotonic() < end and node.poll() is None:
             time.sleep(0.2)
     finally:
-        player_status = _stop(player)
-        node_status = _stop(node)
+        player_status = stop_process(player, 20.0)
+        node_status = stop_process(node, 20.0)
     text = pathlib.Path(log.name).read_text()
     summary = re.search(r'\] \[wethair\]: (\d+ steps, .*)', text)
     print('demo: ' + (summary.group(1) if summary else 'the node printed no summary'))
