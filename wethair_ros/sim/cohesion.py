@@ -64,9 +64,10 @@ n_j))`` with ``n`` the contact counts: an isolated pair relaxes as ``exp(-rate t
 in [0, 1] for any rate. What i loses j gains, exactly: total water is conserved to round-off.
 One grid traversal lists the touching pairs; counts and fluxes then go over the list.
 
-Eq. 1 and eq. 3 (``density``) visit each pair once, from the particle first in the grid's
-sorted order, and add the term to both particles, into one accumulator row per slice
-(``neighbours.SLICES``) so that threads never write the same memory.
+Eq. 3 (``density``) visits each pair once, from the particle first in the grid's sorted order,
+and adds the term to both particles, into one accumulator row per slice (``neighbours.SLICES``)
+so that threads never write the same memory. Eq. 1 evaluates each pair from both sides, every
+particle summing its own terms (see ``cohesion_forces`` for why).
 """
 
 import math
@@ -74,8 +75,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (CHUNKS, FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
-                         gather_sorted, grid_cell, point_runs, sum_slices)
+from .neighbours import (CHUNKS, FASTMATH, SpatialHash, cell_runs, chunk_range,
+                         gather_sorted, grid_cell, point_runs)
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -83,15 +84,14 @@ KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
 S_MEAN = ('pair', 'global')
 # Zero of Akinci's kernel in units of h: 2 (1-u)^3 u^3 = 1/64, i.e. (1-u) u = 2^(-7/3).
 Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
-SLABS = 1                 # z slabs per cell of the cohesion grid (see neighbours)
+SLABS = 2                 # z slabs per cell of the cohesion grid: 17 % fewer candidates
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
 U_ATTEN = 0.3             # default U_atten (see the module docstring)
 POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
-LIST_CELL = 2.0           # contact lists: cell = 2 x list radius, 4 slabs (~13 candidates)
 DELTA = 0.08              # the paper's adhesion coefficient
-SKIN = 0.5                # separation: contact list radius R + SKIN * R, reused while valid
-PAIRS_PER_PARTICLE = 8    # contact list capacity (pairs per particle, at least 256 a chunk)
+SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
+PAIRS_PER_PARTICLE = 16   # contact list capacity (pairs per particle, at least 256 a chunk)
 
 
 # --- eq. 2 --------------------------------------------------------------------------------
@@ -194,55 +194,49 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 
 # --- eq. 1 --------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, error_model='numpy')
-def _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, inv_h,
-                    norm, scale, s_global, acc_x, acc_y, acc_z):
-    """Eq. 1 with the ``shifted`` kernel between sorted particle ``k`` and the later ones.
+def _shifted_force(xi, yi, zi, ri, si, rhoi, strand_i, lo, hi, runs, sx, sy, sz, s_strand,
+                   s_radius, s_sat, s_rho, inv_h, norm, scale, s_global):
+    """Eq. 1 with the ``shifted`` kernel: the force on one particle from the runs.
 
-    Returns the force on ``k`` and subtracts each term from its partner's accumulator.
-    Branch-free so that it vectorises (every candidate is evaluated, a mask selects). Not
-    inlined at the numba level: that would drop the fast-math flags and the vectorisation.
+    The particle's own values are passed as scalars. Branch-free so that it vectorises (every
+    candidate is evaluated, a mask selects: a NaN partner adds nothing). Not inlined at the
+    numba level: that would drop the fast-math flags and the vectorisation.
     """
+    pair_mean = s_global < 0.0
     fx = 0.0
     fy = 0.0
     fz = 0.0
     for t in range(runs):
-        start = max(lo[t], k + 1)
-        for kk in range(np.uint64(start), np.uint64(max(hi[t], start))):
-            dx = sx[k] - sx[kk]
-            dy = sy[k] - sy[kk]
-            dz = sz[k] - sz[kk]
+        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+            dx = xi - sx[kk]
+            dy = yi - sy[kk]
+            dz = zi - sz[kk]
             r = math.sqrt(dx * dx + dy * dy + dz * dz)
-            big_r = s_radius[k] + s_radius[kk]
+            big_r = ri + s_radius[kk]
             u = (r - big_r) * inv_h + Q0
             b = (1.0 - u) * u
             a = b * b * b
             a = 2.0 * a - 1.0 / 64.0 if u <= 0.5 else a
-            s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
-            pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != s_strand[k])
-            f = -scale * s * (s_rho[k] * s_rho[kk]) * (norm * a) / r
-            gx = f * dx if pull else 0.0          # selected, so a NaN partner adds nothing
-            gy = f * dy if pull else 0.0
-            gz = f * dz if pull else 0.0
-            fx += gx
-            fy += gy
-            fz += gz
-            acc_x[kk] -= gx
-            acc_y[kk] -= gy
-            acc_z[kk] -= gz
+            s = 0.5 * (si + s_sat[kk]) if pair_mean else s_global
+            pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != strand_i)
+            f = -scale * s * (rhoi * s_rho[kk]) * (norm * a) / r
+            fx += f * dx if pull else 0.0
+            fy += f * dy if pull else 0.0
+            fz += f * dz if pull else 0.0
     return fx, fy, fz
 
 
 @njit(cache=True, error_model='numpy')
-def _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, code, h,
-                 support2, scale, s_global, acc_x, acc_y, acc_z):
-    """Eq. 1 in any reading between sorted particle ``k`` and the later ones (scalar)."""
+def _any_force(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, code, h,
+               support2, scale, s_global):
+    """Eq. 1 in any reading: the force on sorted particle ``k`` from the runs (scalar)."""
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     fx = 0.0
     fy = 0.0
     fz = 0.0
     for t in range(runs):
-        for kk in range(max(lo[t], k + 1), hi[t]):
+        for kk in range(lo[t], hi[t]):
             dx = sx[k] - sx[kk]
             dy = sy[k] - sy[kk]
             dz = sz[k] - sz[kk]
@@ -256,59 +250,52 @@ def _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, 
             fx += f * dx
             fy += f * dy
             fz += f * dz
-            acc_x[kk] -= f * dx
-            acc_y[kk] -= f * dy
-            acc_z[kk] -= f * dz
     return fx, fy, fz
 
 
 @njit(cache=True, parallel=True, error_model='numpy')
 def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                     lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, support,
-                    scale, s_global, acc):
-    """Eq. 1 summed per particle over particles of other strands: ``sum_j F_ij``.
+                    scale, s_global, out):
+    """Eq. 1 summed per particle over particles of other strands: ``out[i] = sum_j F_ij``.
 
-    Sorted-order inputs ``s_*``; ``support`` bounds the kernel's support for every pair (<=
-    the cell size); ``scale = delta * U_atten``; ``s_global < 0`` selects the pair mean of the
-    saturations, else it is ``S_mean``. A dry pair (``S_mean = 0``) gives exactly 0.
-    Each pair is evaluated once, from the particle first in the sorted order: ``F_ij`` goes
-    to i, ``F_ji = -F_ij`` (bitwise) to j, so the forces cancel to round-off. Slice ``c``
-    accumulates into ``acc[:, c]`` (3, slices, N), in sorted order; ``sum_slices`` adds up.
+    Sorted-order inputs ``s_*``, ``out`` (N, 3) by particle id; ``support`` bounds the
+    kernel's support for every pair (<= the cell size); ``scale = delta * U_atten``;
+    ``s_global < 0`` selects the pair mean of the saturations, else it is ``S_mean``. A dry
+    pair (``S_mean = 0``) gives exactly 0. Every particle sums its own terms, so chunks never
+    write the same memory. ``F_ij`` and ``F_ji`` come from the same operands (``rho_i rho_j``
+    and ``S_i + S_j`` commute exactly), so they cancel to round-off. Evaluating each pair once
+    and adding it to both particles was no faster: the grid's runs hold ~10 particles, too few
+    for the pair-once loop to vectorise well, and the evaluation from both sides needs no
+    accumulator rows.
     """
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     support2 = support * support
-    slices = acc.shape[1]
-    for c in prange(slices):
-        acc_x = acc[0, c]
-        acc_y = acc[1, c]
-        acc_z = acc[2, c]
-        acc_x[:n] = 0.0
-        acc_y[:n] = 0.0
-        acc_z[:n] = 0.0
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
         lo = lo_runs[c]
         hi = hi_runs[c]
-        for chunk in range(c, lo_runs.shape[0], slices):
-            k0, k1 = chunk_range(chunk, n, lo_runs.shape[0])
-            runs = 0
-            last = (np.int64(0), np.int64(0), np.int64(0))
-            for k in range(k0, k1):
-                cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-                if k == k0 or cell != last:
-                    runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo,
-                                     hi)
-                    last = cell
-                if code == SHIFTED:
-                    fx, fy, fz = _shifted_forces(k, lo, hi, runs, sx, sy, sz, s_strand,
-                                                 s_radius, s_sat, s_rho, inv_h, norm, scale,
-                                                 s_global, acc_x, acc_y, acc_z)
-                else:
-                    fx, fy, fz = _pair_forces(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
-                                              s_sat, s_rho, code, h, support2, scale,
-                                              s_global, acc_x, acc_y, acc_z)
-                acc_x[k] += fx
-                acc_y[k] += fy
-                acc_z[k] += fz
+        runs = 0
+        last = (np.int64(0), np.int64(0), np.int64(0))
+        for k in range(k0, k1):
+            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+            if k == k0 or cell != last:       # sorted order: runs of particles share a cell
+                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                last = cell
+            if code == SHIFTED:
+                fx, fy, fz = _shifted_force(sx[k], sy[k], sz[k], s_radius[k], s_sat[k],
+                                            s_rho[k], s_strand[k], lo, hi, runs, sx, sy, sz,
+                                            s_strand, s_radius, s_sat, s_rho, inv_h, norm,
+                                            scale, s_global)
+            else:
+                fx, fy, fz = _any_force(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
+                                        s_sat, s_rho, code, h, support2, scale, s_global)
+            i = entries[k]
+            out[i, 0] = fx
+            out[i, 1] = fy
+            out[i, 2] = fz
 
 
 def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=DELTA,
@@ -338,8 +325,6 @@ class CohesionPass:
         self.s_radius = np.zeros(n)
         self.s_sat = np.zeros(n)
         self.s_rho = np.zeros(n)
-        self.acc = np.zeros((3, SLICES, n))    # per-slice force sums (see cohesion_forces)
-        self.zeros = np.zeros(n)
         self.h = self.code = self.delta = self.u_atten = self.s_mean = None
         self.configure(state, h, kernel, delta, u_atten, s_mean)
 
@@ -379,20 +364,19 @@ class CohesionPass:
         gather_sorted(g.entries, n, rho, self.s_rho)
         cohesion_forces(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
                         g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
-                        self.s_rho, self.code, self.h, self.support, scale, s_global, self.acc)
-        for axis in range(3):
-            sum_slices(n, g.entries, self.acc[axis], out[:, axis], self.zeros)
+                        self.s_rho, self.code, self.h, self.support, scale, s_global, out)
 
 
 # --- contact lists --------------------------------------------------------------------------
 @njit(cache=True, parallel=True)
-def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs, hi_runs,
-                reach, s_strand, s_radius, factor, skin, first, second, found):
+def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, lo_runs,
+                hi_runs, s_strand, s_radius, factor, skin, first, second, found):
     """Every pair of particles of different strands closer than ``factor * R_ij + skin``, once.
 
-    ``reach`` bounds that distance for all pairs. Chunk ``c`` of the sorted order writes its
-    pairs (particle ids) to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size
-    // chunks``; ``found[c]`` is their number, or -1 if they did not fit (the list is then
+    The grid's cell size bounds that distance for all pairs. Chunk ``c`` of the sorted order
+    writes its pairs, as positions ``k < kk`` in the grid's sorted order (particle ids are
+    ``entries[k]``), to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size //
+    chunks``; ``found[c]`` is their number, or -1 if they did not fit (the list is then
     unusable, see ``pairs_fit``).
     """
     chunks = lo_runs.shape[0]
@@ -403,21 +387,27 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo
         hi = hi_runs[c]
         base = c * per
         m = 0
+        runs = 0
+        last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start, mask,
-                              lo, hi)
+            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+            if k == k0 or cell != last:   # sorted order: runs of particles share a cell
+                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+                last = cell
+            xk = sx[k]
+            yk = sy[k]
+            zk = sz[k]
             for t in range(runs):
                 for kk in range(max(lo[t], k + 1), hi[t]):    # later in the order: once
-                    if s_strand[kk] == s_strand[k]:
-                        continue
-                    dx = sx[k] - sx[kk]
-                    dy = sy[k] - sy[kk]
-                    dz = sz[k] - sz[kk]
+                    dx = xk - sx[kk]
+                    dy = yk - sy[kk]
+                    dz = zk - sz[kk]
                     limit = factor * (s_radius[k] + s_radius[kk]) + skin
-                    if dx * dx + dy * dy + dz * dz < limit * limit:
+                    if (dx * dx + dy * dy + dz * dz < limit * limit
+                            and s_strand[kk] != s_strand[k]):
                         if m < per:
-                            first[base + m] = entries[k]
-                            second[base + m] = entries[kk]
+                            first[base + m] = k
+                            second[base + m] = kk
                         m += 1
         found[c] = m if m <= per else -1
 
@@ -430,13 +420,16 @@ def pairs_fit(found):
 class ContactList:
     """Pairs of particles of different strands within a distance, from a grid built here.
 
-    Fixed capacity (``PAIRS_PER_PARTICLE`` per particle); ``build`` returns False when the pairs
-    do not fit, and the caller then falls back to a pass without the list.
+    The pairs are positions in the grid's sorted order (``grid.entries`` maps them to particle
+    ids; ``grid.sx, sy, sz`` hold the coordinates in that order), so that passes over the list
+    read memory almost in sequence. Fixed capacity (``PAIRS_PER_PARTICLE`` per particle);
+    ``build`` returns False when the pairs do not fit, and the caller then falls back to a pass
+    without the list.
     """
 
     def __init__(self, n, reach):
         self.reach = float(reach)
-        self.grid = SpatialHash(n, LIST_CELL * self.reach, slabs=4)
+        self.grid = SpatialHash(n, self.reach)   # 27 cells of the reach, shared along a cell
         capacity = max(PAIRS_PER_PARTICLE * n, 256 * CHUNKS)
         self.first = np.zeros(capacity, dtype=np.int32)
         self.second = np.zeros(capacity, dtype=np.int32)
@@ -452,7 +445,7 @@ class ContactList:
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
         close_pairs(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
-                    g.mask, g.lo, g.hi, self.reach, self.s_strand, self.s_radius, factor, skin,
+                    g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, factor, skin,
                     self.first, self.second, self.found)
         return pairs_fit(self.found)
 
@@ -560,16 +553,37 @@ def separate_strands_reference(p, strand, radius, inv_mass, iterations):
     return p
 
 
+# Rows of the separation's working array, one row (one cache line) per sorted particle: the
+# partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
+# 3-4x faster than eight separate arrays.
+X, Y, Z, RADIUS, W, DX, DY, DZ = range(8)
+
+
 @njit(cache=True)
-def separation_from_pairs(p, first, second, found, radius, w, n, delta, count, deep):
+def _pack_rows(sx, sy, sz, s_radius, s_w, n, rows, listed):
+    """Fill ``rows`` (N, 8) from the sorted coordinates; ``listed`` (N, 3) keeps a copy."""
+    for k in range(n):
+        rows[k, X] = sx[k]
+        rows[k, Y] = sy[k]
+        rows[k, Z] = sz[k]
+        rows[k, RADIUS] = s_radius[k]
+        rows[k, W] = s_w[k]
+        listed[k, 0] = sx[k]
+        listed[k, 1] = sy[k]
+        listed[k, 2] = sz[k]
+
+
+@njit(cache=True)
+def separation_from_pairs(rows, entries, first, second, found, n, count, deep):
     """One Jacobi iteration of the minimum distance over a contact list (see ``ContactList``).
 
-    Sums into ``delta`` (N, 3) the pair corrections ``w_i / (w_i + w_j) * (R_ij - r) * (p_i -
-    p_j) / r`` of the listed pairs closer than ``R_ij``, counts them in ``count`` and those
-    deeper than ``SLOP * R_ij`` in ``deep``; returns how many particles have a deep one. The
-    same terms as ``separation_step``, each pair evaluated once for both of its particles.
+    Works in the list's sorted order, on ``rows`` (see ``X .. DZ``): sums into the ``DX, DY,
+    DZ`` columns the pair corrections ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r`` of
+    the listed pairs closer than ``R_ij``, counts them in ``count`` and those deeper than
+    ``SLOP * R_ij`` in ``deep``; returns how many particles have a deep one. The same terms as
+    ``separation_step``, each pair evaluated once for both of its particles.
     """
-    delta[:n] = 0.0
+    rows[:n, DX:] = 0.0
     count[:n] = 0
     deep[:n] = 0
     per = first.size // found.size
@@ -577,32 +591,32 @@ def separation_from_pairs(p, first, second, found, radius, w, n, delta, count, d
         for t in range(c * per, c * per + found[c]):
             i = first[t]
             j = second[t]
-            dx = p[i, 0] - p[j, 0]
-            dy = p[i, 1] - p[j, 1]
-            dz = p[i, 2] - p[j, 2]
+            dx = rows[i, X] - rows[j, X]
+            dy = rows[i, Y] - rows[j, Y]
+            dz = rows[i, Z] - rows[j, Z]
             r2 = dx * dx + dy * dy + dz * dz
-            big_r = radius[i] + radius[j]
+            big_r = rows[i, RADIUS] + rows[j, RADIUS]
             if not r2 < big_r * big_r:
                 continue
-            w_sum = w[i] + w[j]
+            w_sum = rows[i, W] + rows[j, W]
             if w_sum == 0.0:
                 continue                      # two roots: nothing can move
             r = math.sqrt(r2)
             if r > 1e-9 * big_r:
                 length = (big_r - r) / r
-            else:                             # coincident: split along x by index
-                dx = 1.0 if i < j else -1.0
+            else:                             # coincident: split along x by particle id
+                dx = 1.0 if entries[i] < entries[j] else -1.0
                 dy = 0.0
                 dz = 0.0
                 length = big_r
-            share_i = w[i] / w_sum * length
-            share_j = w[j] / w_sum * length
-            delta[i, 0] += share_i * dx
-            delta[i, 1] += share_i * dy
-            delta[i, 2] += share_i * dz
-            delta[j, 0] -= share_j * dx
-            delta[j, 1] -= share_j * dy
-            delta[j, 2] -= share_j * dz
+            share_i = rows[i, W] / w_sum * length
+            share_j = rows[j, W] / w_sum * length
+            rows[i, DX] += share_i * dx
+            rows[i, DY] += share_i * dy
+            rows[i, DZ] += share_i * dz
+            rows[j, DX] -= share_j * dx
+            rows[j, DY] -= share_j * dy
+            rows[j, DZ] -= share_j * dz
             count[i] += 1
             count[j] += 1
             d = r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
@@ -615,27 +629,42 @@ def separation_from_pairs(p, first, second, found, radius, w, n, delta, count, d
 
 
 @njit(cache=True)
-def _apply_mean(p, delta, count, n, p_listed):
-    """``p += delta / count``; returns the largest move since ``p_listed`` (squared)."""
+def _apply_mean(rows, count, n, listed):
+    """``p += delta / count`` on ``rows``; returns the largest move since ``listed`` (squared)."""
     drift2 = 0.0
-    for i in range(n):
-        if count[i] > 0:
-            for a in range(3):
-                p[i, a] += delta[i, a] / count[i]
-        d2 = ((p[i, 0] - p_listed[i, 0]) ** 2 + (p[i, 1] - p_listed[i, 1]) ** 2
-              + (p[i, 2] - p_listed[i, 2]) ** 2)
+    for k in range(n):
+        if count[k] > 0:
+            inv = 1.0 / count[k]
+            rows[k, X] += rows[k, DX] * inv
+            rows[k, Y] += rows[k, DY] * inv
+            rows[k, Z] += rows[k, DZ] * inv
+        d2 = ((rows[k, X] - listed[k, 0]) ** 2 + (rows[k, Y] - listed[k, 1]) ** 2
+              + (rows[k, Z] - listed[k, 2]) ** 2)
         drift2 = max(drift2, d2)
     return drift2
+
+
+@njit(cache=True)
+def _scatter_rows(rows, entries, n, p):
+    """``p[entries[k]] = rows[k, X:Z + 1]``: the sorted coordinates back into ``p`` (N, 3)."""
+    for k in range(n):
+        i = entries[k]
+        p[i, 0] = rows[k, X]
+        p[i, 1] = rows[k, Y]
+        p[i, 2] = rows[k, Z]
 
 
 class StrandSeparation:
     """Keep particles of different strands at least ``R = r_a + r_b`` apart.
 
     Applied to the predicted positions, before follow-the-leader. The pairs within ``R + SKIN
-    * R_max`` are listed once per ``run`` and the Jacobi iterations go over that list. The list
+    * R_max`` are listed once per ``run`` and the Jacobi iterations go over that list, on the
+    list grid's sorted copy of the positions (written back into ``p`` at the end). The list
     stays exact while no particle has moved more than half the skin since it was made (a pair
-    left out was at least ``R + skin`` apart); after a larger move it is rebuilt. If the pairs
-    overflow the list, the iterations rebuild a grid each instead (``separation_step``).
+    left out was at least ``R + skin`` apart); after a larger move it is rebuilt. The skin is
+    wide enough that on a shaking wet scalp one list serves a whole ``run`` (a rebuild costs
+    some ten iterations). If the pairs overflow the list, the iterations rebuild a grid each
+    instead (``separation_step``).
     """
 
     def __init__(self, state, iterations=4):
@@ -650,9 +679,10 @@ class StrandSeparation:
         self.s_radius = np.zeros(n)
         self.s_w = np.zeros(n)
         self.delta = np.zeros((n, 3))
+        self.rows = np.zeros((n, 8))      # sorted working copy (see X .. DZ)
         self.contacts = np.zeros(n, dtype=np.int32)
         self.count = np.zeros(n, dtype=np.int32)
-        self.p_listed = np.zeros((n, 3))
+        self.listed = np.zeros((n, 3))    # sorted positions when the list was made
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
     def run(self, p, state, iterations=None):
@@ -665,22 +695,27 @@ class StrandSeparation:
         _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
         iterations = self.iterations if iterations is None else int(iterations)
         cl = self.contacts_list
+        g = cl.grid
         moved = 0
         listed = False
         for it in range(iterations):
             if not listed:
+                if it > 0:
+                    _scatter_rows(self.rows, g.entries, n, p)
                 if not cl.build(p, state, 1.0, self.skin):
                     return self._run_on_grid(p, state, iterations - it)
-                self.p_listed[:n] = p[:n]
+                gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+                _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
                 self.list_builds += 1
                 listed = True
-            moved = separation_from_pairs(p, cl.first, cl.second, cl.found, state.radius,
-                                          self.inv_mass, n, self.delta, self.count,
-                                          self.contacts)
+            moved = separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found,
+                                          n, self.count, self.contacts)
             if moved == 0:
                 break
-            drift2 = _apply_mean(p, self.delta, self.count, n, self.p_listed)
+            drift2 = _apply_mean(self.rows, self.count, n, self.listed)
             listed = drift2 < (0.49 * self.skin) ** 2     # two particles: under one skin
+        if iterations > 0:
+            _scatter_rows(self.rows, g.entries, n, p)
         return moved
 
     def _run_on_grid(self, p, state, iterations):
@@ -766,13 +801,13 @@ def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, 
 
 
 @njit(cache=True)
-def exchange_from_pairs(first, second, found, saturation, water_capacity, n, k_rate, counts,
-                        water_in):
+def exchange_from_pairs(entries, first, second, found, saturation, water_capacity, n, k_rate,
+                        counts, water_in):
     """``exchange_flux`` over a contact list of touching pairs (see ``ContactList``).
 
     Counts the contacts of every particle, then adds each pair's ``q = k_ij c_ij (S_j - S_i)``
-    to i and subtracts it from j: exactly what one gains the other loses. Returns the number
-    of pairs.
+    to i and subtracts it from j: exactly what one gains the other loses. The list holds sorted
+    positions; ``entries`` maps them to particle ids. Returns the number of pairs.
     """
     counts[:n] = 0
     water_in[:n] = 0.0
@@ -780,13 +815,13 @@ def exchange_from_pairs(first, second, found, saturation, water_capacity, n, k_r
     pairs = 0
     for c in range(found.size):
         for t in range(c * per, c * per + found[c]):
-            counts[first[t]] += 1
-            counts[second[t]] += 1
+            counts[entries[first[t]]] += 1
+            counts[entries[second[t]]] += 1
             pairs += 1
     for c in range(found.size):
         for t in range(c * per, c * per + found[c]):
-            i = first[t]
-            j = second[t]
+            i = entries[first[t]]
+            j = entries[second[t]]
             cap_sum = water_capacity[i] + water_capacity[j]
             if cap_sum <= 0.0:
                 continue
@@ -860,8 +895,9 @@ class WaterExchange:
         k_rate = 1.0 - math.exp(-rate * dt)
         cl = self.contacts_list
         if cl.build(state.x, state, self.contact, 0.0):
-            if exchange_from_pairs(cl.first, cl.second, cl.found, state.saturation, cap, n,
-                                   k_rate, self.counts, self.water_in) > 0:
+            if exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found,
+                                   state.saturation, cap, n, k_rate, self.counts,
+                                   self.water_in) > 0:
                 _apply_water(state.saturation, cap, self.water_in, n)
             return
         g = self.grid               # too many contacts for the list: two passes on a grid

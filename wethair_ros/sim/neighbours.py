@@ -17,8 +17,13 @@ over sorted coordinates vectorise; loop over ``np.uint64`` indices, since with s
 numba's negative-index wrap-around keeps LLVM from vectorising (about 4x slower).
 
 Two cells can share a bucket (a hash collision): the distance test of the caller drops the
-foreign cell's particles. Runs of one query that share buckets are merged (sorted, overlaps
-joined), so no bucket is visited twice and every neighbour is found exactly once.
+foreign cell's particles. Runs of one query must not share buckets, or a neighbour would be
+found twice. The columns of a query are at most 2 apart in x and in y, so the offsets between
+their buckets, ``(dx * P1 + dy * P2) mod T``, do not depend on where the query is: for tables
+of ``DISJOINT_TABLE`` buckets and more they are all at least ``MAX_DISJOINT_RUN`` apart, and
+runs that long or shorter never overlap (checked at import). Only smaller tables (a few hundred
+particles) merge the runs of each query (sorted, overlaps joined), which was 60 % of a query's
+cost.
 
 Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so runs of
 consecutive particles share a cell and reuse the gathered runs)::
@@ -51,6 +56,29 @@ SLICES = max(1, min(CHUNKS, numba.config.NUMBA_NUM_THREADS))
 # Fast-math without 'nnan'/'ninf': sums may be reassociated (vectorised), but a NaN distance
 # still compares false, so a NaN particle cannot poison its neighbours.
 FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}
+
+
+MAX_DISJOINT_RUN = 9   # buckets per column run (2 * slabs + 1 for slabs <= 4)
+
+
+def smallest_disjoint_table(max_run=MAX_DISJOINT_RUN, max_bits=48):
+    """Smallest table size from which no two columns of a query share a bucket.
+
+    For every power of two ``T`` from there up to ``2 ** max_bits``, the bucket offset of any
+    two columns at most 2 apart in x and y is at least ``max_run`` away from 0 modulo ``T``.
+    """
+    smallest = 1 << max_bits
+    for bits in range(max_bits, 0, -1):
+        table = 1 << bits
+        offsets = [(dx * PRIME_X + dy * PRIME_Y) % table for dx in range(-2, 3)
+                   for dy in range(-2, 3) if (dx, dy) != (0, 0)]
+        if min(min(o, table - o) for o in offsets) < max_run:
+            break
+        smallest = table
+    return smallest
+
+
+DISJOINT_TABLE = smallest_disjoint_table()   # 1024 with the primes above
 
 
 def next_power_of_two(n):
@@ -156,6 +184,8 @@ def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
         for cy in range(y0, y1 + 1):
             m = _add_run(hash_cell(cx, cy, z0, mask), z1 - z0 + 1, cell_start, mask, lo, hi,
                          m)
+    if mask >= DISJOINT_TABLE - 1 and z1 - z0 < MAX_DISJOINT_RUN:
+        return m                              # disjoint by construction (module docstring)
     return _merge_runs(lo, hi, m)
 
 
