@@ -75,7 +75,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (CHUNKS, FASTMATH, SpatialHash, cell_runs, chunk_range,
+from .neighbours import (CHUNKS, FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
                          gather_sorted, grid_cell, point_runs)
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
@@ -91,7 +91,7 @@ U_ATTEN = 0.3             # default U_atten (see the module docstring)
 POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
 DELTA = 0.08              # the paper's adhesion coefficient
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
-PAIRS_PER_PARTICLE = 16   # contact list capacity (pairs per particle, at least 256 a chunk)
+PAIRS_PER_PARTICLE = 32   # contact list capacity (pairs per particle, at least 256 a chunk)
 
 
 # --- eq. 2 --------------------------------------------------------------------------------
@@ -555,8 +555,10 @@ def separate_strands_reference(p, strand, radius, inv_mass, iterations):
 
 # Rows of the separation's working array, one row (one cache line) per sorted particle: the
 # partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
-# 3-4x faster than eight separate arrays.
-X, Y, Z, RADIUS, W, DX, DY, DZ = range(8)
+# 3-4x faster than separate arrays.
+X, Y, Z, RADIUS, W = range(5)
+# Columns of the per-slice sums of one Jacobi iteration.
+DX, DY, DZ, COUNT, DEEP = range(5)
 
 
 @njit(cache=True)
@@ -573,75 +575,103 @@ def _pack_rows(sx, sy, sz, s_radius, s_w, n, rows, listed):
         listed[k, 2] = sz[k]
 
 
-@njit(cache=True)
-def separation_from_pairs(rows, entries, first, second, found, n, count, deep):
+@njit(cache=True, parallel=True)
+def separation_from_pairs(rows, entries, first, second, found, n, sums):
     """One Jacobi iteration of the minimum distance over a contact list (see ``ContactList``).
 
-    Works in the list's sorted order, on ``rows`` (see ``X .. DZ``): sums into the ``DX, DY,
-    DZ`` columns the pair corrections ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r`` of
-    the listed pairs closer than ``R_ij``, counts them in ``count`` and those deeper than
-    ``SLOP * R_ij`` in ``deep``; returns how many particles have a deep one. The same terms as
-    ``separation_step``, each pair evaluated once for both of its particles.
+    Works in the list's sorted order, on ``rows`` (see ``X .. W``). Slice ``c`` (chunks ``c,
+    c + slices, ...`` of the list) sums into ``sums[c]`` (N, 5) the pair corrections ``w_i /
+    (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r`` of the listed pairs closer than ``R_ij``
+    (``DX, DY, DZ``), their number (``COUNT``) and the number deeper than ``SLOP * R_ij``
+    (``DEEP``). The same terms as ``separation_step``, each pair evaluated once for both of
+    its particles.
     """
-    rows[:n, DX:] = 0.0
-    count[:n] = 0
-    deep[:n] = 0
-    per = first.size // found.size
-    for c in range(found.size):
-        for t in range(c * per, c * per + found[c]):
-            i = first[t]
-            j = second[t]
-            dx = rows[i, X] - rows[j, X]
-            dy = rows[i, Y] - rows[j, Y]
-            dz = rows[i, Z] - rows[j, Z]
-            r2 = dx * dx + dy * dy + dz * dz
-            big_r = rows[i, RADIUS] + rows[j, RADIUS]
-            if not r2 < big_r * big_r:
-                continue
-            w_sum = rows[i, W] + rows[j, W]
-            if w_sum == 0.0:
-                continue                      # two roots: nothing can move
-            r = math.sqrt(r2)
-            if r > 1e-9 * big_r:
-                length = (big_r - r) / r
-            else:                             # coincident: split along x by particle id
-                dx = 1.0 if entries[i] < entries[j] else -1.0
-                dy = 0.0
-                dz = 0.0
-                length = big_r
-            share_i = rows[i, W] / w_sum * length
-            share_j = rows[j, W] / w_sum * length
-            rows[i, DX] += share_i * dx
-            rows[i, DY] += share_i * dy
-            rows[i, DZ] += share_i * dz
-            rows[j, DX] -= share_j * dx
-            rows[j, DY] -= share_j * dy
-            rows[j, DZ] -= share_j * dz
-            count[i] += 1
-            count[j] += 1
-            d = r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
-            deep[i] += d
-            deep[j] += d
-    moved = 0
-    for i in range(n):
-        moved += deep[i] > 0
+    slices = sums.shape[0]
+    chunks = found.size
+    per = first.size // chunks
+    for c in prange(slices):
+        acc = sums[c]
+        acc[:n] = 0.0
+        for chunk in range(c, chunks, slices):
+            for t in range(chunk * per, chunk * per + found[chunk]):
+                i = first[t]
+                j = second[t]
+                dx = rows[i, X] - rows[j, X]
+                dy = rows[i, Y] - rows[j, Y]
+                dz = rows[i, Z] - rows[j, Z]
+                r2 = dx * dx + dy * dy + dz * dz
+                big_r = rows[i, RADIUS] + rows[j, RADIUS]
+                if not r2 < big_r * big_r:
+                    continue
+                w_sum = rows[i, W] + rows[j, W]
+                if w_sum == 0.0:
+                    continue                      # two roots: nothing can move
+                r = math.sqrt(r2)
+                if r > 1e-9 * big_r:
+                    length = (big_r - r) / r
+                else:                             # coincident: split along x by particle id
+                    dx = 1.0 if entries[i] < entries[j] else -1.0
+                    dy = 0.0
+                    dz = 0.0
+                    length = big_r
+                share_i = rows[i, W] / w_sum * length
+                share_j = rows[j, W] / w_sum * length
+                deep = 1.0 if r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r else 0.0
+                acc[i, DX] += share_i * dx
+                acc[i, DY] += share_i * dy
+                acc[i, DZ] += share_i * dz
+                acc[i, COUNT] += 1.0
+                acc[i, DEEP] += deep
+                acc[j, DX] -= share_j * dx
+                acc[j, DY] -= share_j * dy
+                acc[j, DZ] -= share_j * dz
+                acc[j, COUNT] += 1.0
+                acc[j, DEEP] += deep
+
+
+@njit(cache=True, parallel=True)
+def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
+    """``p += delta / count`` on ``rows`` if any overlap is deeper than ``SLOP * R``.
+
+    Returns how many particles have such an overlap (0: nothing is moved; per chunk in
+    ``deep_chunk``); the largest move since ``listed`` (squared) of each chunk goes to
+    ``chunk_drift2``.
+    """
+    chunks = chunk_drift2.size
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        moved = 0
+        for k in range(k0, k1):
+            deep = 0.0
+            for s in range(sums.shape[0]):
+                deep += sums[s, k, DEEP]
+            moved += deep > 0.0
+        deep_chunk[c] = moved
+    moved = deep_chunk.sum()
+    if moved == 0:
+        return 0
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        drift2 = 0.0
+        for k in range(k0, k1):
+            dx = 0.0
+            dy = 0.0
+            dz = 0.0
+            count = 0.0
+            for s in range(sums.shape[0]):
+                dx += sums[s, k, DX]
+                dy += sums[s, k, DY]
+                dz += sums[s, k, DZ]
+                count += sums[s, k, COUNT]
+            if count > 0.0:
+                rows[k, X] += dx / count
+                rows[k, Y] += dy / count
+                rows[k, Z] += dz / count
+            d2 = ((rows[k, X] - listed[k, 0]) ** 2 + (rows[k, Y] - listed[k, 1]) ** 2
+                  + (rows[k, Z] - listed[k, 2]) ** 2)
+            drift2 = max(drift2, d2)
+        chunk_drift2[c] = drift2
     return moved
-
-
-@njit(cache=True)
-def _apply_mean(rows, count, n, listed):
-    """``p += delta / count`` on ``rows``; returns the largest move since ``listed`` (squared)."""
-    drift2 = 0.0
-    for k in range(n):
-        if count[k] > 0:
-            inv = 1.0 / count[k]
-            rows[k, X] += rows[k, DX] * inv
-            rows[k, Y] += rows[k, DY] * inv
-            rows[k, Z] += rows[k, DZ] * inv
-        d2 = ((rows[k, X] - listed[k, 0]) ** 2 + (rows[k, Y] - listed[k, 1]) ** 2
-              + (rows[k, Z] - listed[k, 2]) ** 2)
-        drift2 = max(drift2, d2)
-    return drift2
 
 
 @njit(cache=True)
@@ -679,9 +709,11 @@ class StrandSeparation:
         self.s_radius = np.zeros(n)
         self.s_w = np.zeros(n)
         self.delta = np.zeros((n, 3))
-        self.rows = np.zeros((n, 8))      # sorted working copy (see X .. DZ)
+        self.rows = np.zeros((n, 8))      # sorted working copy (see X .. W; 8 for alignment)
+        self.sums = np.zeros((SLICES, n, 5))   # per-slice sums of an iteration (DX .. DEEP)
+        self.chunk_deep = np.zeros(CHUNKS, dtype=np.int64)
+        self.chunk_drift2 = np.zeros(CHUNKS)
         self.contacts = np.zeros(n, dtype=np.int32)
-        self.count = np.zeros(n, dtype=np.int32)
         self.listed = np.zeros((n, 3))    # sorted positions when the list was made
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
@@ -708,12 +740,14 @@ class StrandSeparation:
                 _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
                 self.list_builds += 1
                 listed = True
-            moved = separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found,
-                                          n, self.count, self.contacts)
+            separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found, n,
+                                  self.sums)
+            moved = _apply_mean(self.rows, self.sums, n, self.listed, self.chunk_deep,
+                                self.chunk_drift2)
             if moved == 0:
                 break
-            drift2 = _apply_mean(self.rows, self.count, n, self.listed)
-            listed = drift2 < (0.49 * self.skin) ** 2     # two particles: under one skin
+            # Two particles: together under one skin.
+            listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
         if iterations > 0:
             _scatter_rows(self.rows, g.entries, n, p)
         return moved

@@ -5,6 +5,7 @@ root first, strand by strand. Three sources: the paper's two-strand scene (figs.
 scalp cap of strands rooted on a Fibonacci lattice, and Cem Yuksel's ``.hair`` files.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -55,11 +56,20 @@ def fibonacci_cap(n, cap_angle_deg):
     return np.column_stack([sin_theta * np.cos(phi), sin_theta * np.sin(phi), cos_theta])
 
 
+def _norm(v):
+    """Length of a 3-vector; bitwise ``np.linalg.norm(v)`` (which is ``sqrt(v . v)``), 8x faster.
+
+    The grooms grow point by point in Python, and ``np.linalg.norm``'s overhead made a
+    1,000-strand scalp take 1.5 s of the node's start-up.
+    """
+    return math.sqrt(v.dot(v))
+
+
 def _perpendicular_frame(d):
     """Two unit vectors orthogonal to unit vector ``d`` and to each other."""
     helper = np.array([1.0, 0.0, 0.0]) if abs(d[2]) > 0.9 else np.array([0.0, 0.0, 1.0])
     u = np.cross(d, helper)
-    u /= np.linalg.norm(u)
+    u /= _norm(u)
     return u, np.cross(d, u)
 
 
@@ -72,31 +82,31 @@ def _grow_strand(root, normal, semi_axes, length, m, rng, lift=0.35, droop_per_m
     seg = length / (m - 1)
     down = np.array([0.0, 0.0, -1.0])
     comb = down - np.dot(down, normal) * normal          # down the head, along the scalp
-    if np.linalg.norm(comb) < 1e-6:                      # at the crown: comb outward
+    if _norm(comb) < 1e-6:                      # at the crown: comb outward
         comb = np.array([normal[0], normal[1], 0.0]) + 1e-3 * rng.standard_normal(3)
         comb[2] = 0.0
-    comb /= np.linalg.norm(comb)
+    comb /= _norm(comb)
     d = lift * normal + comb + 0.1 * rng.standard_normal(3)
-    d /= np.linalg.norm(d)
+    d /= _norm(d)
     droop = droop_per_m * seg
     pts = np.empty((m, 3))
     pts[0] = root
     for i in range(1, m):
         d = d + droop * down
-        d /= np.linalg.norm(d)
+        d /= _norm(d)
         q = pts[i - 1] + seg * d
         for _ in range(50):               # slide along the head instead of into it
-            s = np.linalg.norm(q / semi_axes)
+            s = _norm(q / semi_axes)
             if s >= 1.0:
                 break
             d = q / s - pts[i - 1]
-            d /= np.linalg.norm(d)
+            d /= _norm(d)
             q = pts[i - 1] + seg * d
         # Leave a small gap so that the rest shape is not in contact everywhere.
-        q = q * max(1.0, 1.002 / max(np.linalg.norm(q / semi_axes), 1e-12))
-        d = (q - pts[i - 1]) / np.linalg.norm(q - pts[i - 1])
+        q = q * max(1.0, 1.002 / max(_norm(q / semi_axes), 1e-12))
+        d = (q - pts[i - 1]) / _norm(q - pts[i - 1])
         pts[i] = pts[i - 1] + seg * d
-        pts[i] = pts[i] / min(1.0, np.linalg.norm(pts[i] / semi_axes))
+        pts[i] = pts[i] / min(1.0, _norm(pts[i] / semi_axes))
     return pts
 
 
@@ -107,7 +117,7 @@ def _add_curl(pts, radius, turns):
     t = np.linspace(0.0, 1.0, m)
     for i in range(1, m):
         d = pts[min(i + 1, m - 1)] - pts[i - 1]
-        d /= np.linalg.norm(d)
+        d /= _norm(d)
         u, w = _perpendicular_frame(d)
         phi = 2.0 * np.pi * turns * t[i]
         ramp = min(1.0, 4.0 * t[i])           # grow the curl in, so the root is not kinked
@@ -124,9 +134,9 @@ def scalp_cap(n_strands, particles, length, head_radius, scale_x=1.0, scale_y=1.
     dirs = fibonacci_cap(n_strands, cap_angle_deg)
     strands = []
     for dvec in dirs:
-        root = dvec / np.linalg.norm(dvec / collide)     # on the collision surface
+        root = dvec / _norm(dvec / collide)     # on the collision surface
         normal = root / collide ** 2
-        normal /= np.linalg.norm(normal)
+        normal /= _norm(normal)
         strand_len = length * (1.0 + 0.05 * rng.uniform(-1.0, 1.0))
         pts = _grow_strand(root, normal, collide * (1.0 + 1e-6), strand_len, particles, rng)
         if curl_radius > 0.0:
