@@ -169,12 +169,17 @@ def test_baseline_density_and_cohesion_equal_the_simulator(moving_sim, name):
     rho, rho_other = density_reference(st.x, st.mass, st.strand, 4.0 * st.d0)
     assert np.allclose(bst.density, rho, rtol=1e-9, atol=0.0)
     assert rho_other.max() > 0.0          # strands really are near each other
-    # Eq. 1 against the real pass and the brute-force reference on the same state.
+    # Eq. 1 against the real pass and the brute-force reference on the same state, with the
+    # simulator's cap on rho.
+    rho_capped = pipeline.capped_rho().copy()
+    assert np.allclose(rho_capped, np.minimum(moving_sim.density_pass.rho_cohesion,
+                                              moving_sim.params['cohesion.rho_max'] * st.mass),
+                       rtol=1e-9, atol=0.0)
     pipeline.cohesion(-1.0)
     real = np.zeros_like(st.force)
-    moving_sim.cohesion.run(st, moving_sim.density_pass.rho_cohesion, out=real)
+    moving_sim.cohesion.run(st, rho_capped, out=real)
     p = moving_sim.params
-    force = cohesion_reference(st.x, pipeline.rho_cohesion, st.saturation, st.strand,
+    force = cohesion_reference(st.x, rho_capped, st.saturation, st.strand,
                                st.radius, p['cohesion.h'], reading=p['cohesion.kernel'],
                                delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
                                s_mean=p['cohesion.s_mean'])

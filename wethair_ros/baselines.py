@@ -131,6 +131,7 @@ class BaselinePipeline:
         self.constants = Constants(self.sim)
         n = self.sim.state.n
         self.rho_cohesion = self.sim.density_pass.rho_cohesion.copy()
+        self.rho = np.empty(n)         # eq. 1's rho: rho_cohesion capped, as the simulator does
         self._stiffness = np.empty(n)
         self._damping = np.empty(n)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
@@ -194,7 +195,19 @@ class BaselinePipeline:
         s_global = float(st.saturation.mean()) if c.s_mean == 'global' else -1.0
         if s_global == 0.0 or c.strength == 0.0:
             return
+        self.capped_rho()
         self.cohesion(s_global)
+
+    def capped_rho(self):
+        """Eq. 1's rho into ``self.rho``: ``rho_cohesion`` capped at ``rho_max`` masses.
+
+        As ``HairSimulator`` does; without the cap the dense scenes parted from the real step
+        by centimetres after one step.
+        """
+        st = self.sim.state
+        np.multiply(st.mass, self.params['cohesion.rho_max'], out=self.rho)
+        np.minimum(self.rho_cohesion, self.rho, out=self.rho)
+        return self.rho
 
     def _saturation(self, dt):
         """Water exchange across touching strands, then the saturation pass."""
@@ -347,8 +360,8 @@ class NumpyPipeline(BaselinePipeline):
         s = 0.5 * (st.saturation[i] + st.saturation[j]) if s_global < 0.0 else s_global
         kernel = cohesion_kernel(r, st.radius[i] + st.radius[j], c.h_cohesion, c.reading)
         with np.errstate(invalid='ignore', divide='ignore'):
-            f = np.where(kernel > 0.0, -c.strength * s * self.rho_cohesion[i]
-                         * self.rho_cohesion[j] * kernel / r, 0.0)
+            f = np.where(kernel > 0.0, -c.strength * s * self.rho[i] * self.rho[j] * kernel
+                         / r, 0.0)
         for k in range(3):
             st.force[:, k] = _pair_sum(f * d[:, k], i, j, st.n)
 
@@ -742,7 +755,7 @@ class NaivePipeline(BaselinePipeline):
     def cohesion(self, s_global):
         """Eq. 1, another 27-cell query per particle."""
         st, c = self.sim.state, self.constants
-        naive_cohesion(st.x, st.saturation, self.rho_cohesion, st.strand, st.radius,
+        naive_cohesion(st.x, st.saturation, self.rho, st.strand, st.radius,
                        *self.table.args(), c.code, c.strength, c.h_cohesion, s_global,
                        st.force)
 
