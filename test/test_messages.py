@@ -174,6 +174,43 @@ def test_point_cloud_drops_non_finite_rows():
     np.testing.assert_array_equal(cloud['strand'], out.strand[keep])
 
 
+def non_finite_variants():
+    """Outputs with NaN / inf (and float32 overflow) in every column the builders read."""
+    good = make_output()
+    out = with_non_finite(good)
+    out.positions[50, 0] = 1e39                 # finite in float64, inf in float32
+    out.density[60] = -1e39
+    out.saturation[70] = np.inf                 # a non-finite saturation drops the point
+    soaked = with_non_finite(good)
+    soaked.saturation[:] = np.linspace(-0.5, 1.5, good.count)    # clipped colours
+    soaked.positions[good.curve_index[good.curve_offset[5]:good.curve_offset[6]]] = np.nan
+    all_bad = with_non_finite(good)
+    all_bad.positions[:] = np.nan
+    return [good, out, soaked, all_bad]
+
+
+@pytest.mark.parametrize('variant', range(4))
+def test_point_cloud_equals_numpy_reference(variant):
+    out = non_finite_variants()[variant]
+    fast = M.build_point_cloud(out, STAMP, 'world')
+    with np.errstate(invalid='ignore'):
+        reference = M.build_point_cloud_reference(out, STAMP, 'world')
+    assert bytes(fast.data) == bytes(reference.data)
+    assert fast == reference
+    assert fast.width == len(fast.data) // 32 <= out.count
+    assert (fast.width == out.count) == (variant == 0)
+    assert deserialize_message(serialize_message(fast), PointCloud2) == fast
+
+
+def test_point_cloud_equals_numpy_reference_at_full_size():
+    out = make_output(n_strands=1000, guides=32, refined_corners=((10, 4), (20, 4)), seed=3,
+                      short_strands=False)
+    out.saturation[:] = np.random.default_rng(4).uniform(-0.2, 1.2, out.count)
+    fast = M.build_point_cloud(out, STAMP, 'world')
+    assert fast.width == out.count
+    assert bytes(fast.data) == bytes(M.build_point_cloud_reference(out, STAMP, 'world').data)
+
+
 def test_empty_point_cloud():
     out = make_output(n_strands=3, guides=0, refined_corners=(), short_strands=False)
     msg = M.build_point_cloud(out, STAMP, 'world')
@@ -234,6 +271,65 @@ def test_fast_marker_array_identical_at_full_size():
                                M.LINE_WIDTH, padding)
     reference = M.build_marker_array_reference(out, STAMP, 'world', head=HEAD)
     masked_equal(fast, serialize_message(reference), padding)
+
+
+MARKER_CASES = CASES + [
+    dict(head=HEAD, max_strands=17, previous_count=None, strands_per_marker=1),
+]
+
+
+@pytest.mark.parametrize('case', MARKER_CASES)
+@pytest.mark.parametrize('variant', range(4))
+def test_numba_marker_bytes_equal_numpy_path(case, variant):
+    out = non_finite_variants()[variant]
+    args = (out, STAMP, 'map', case['head'], case['max_strands'], case['previous_count'],
+            case['strands_per_marker'], M.LINE_WIDTH)
+    padding, numpy_padding = [], []
+    fast = M._marker_array_cdr(*args, padding)
+    assert fast == M._marker_array_cdr_numpy(*args, numpy_padding)
+    assert padding == numpy_padding
+    assert fast == M.build_marker_array_serialized(out, STAMP, 'map', **case)
+    masked_equal(fast, serialize_message(M.build_marker_array_reference(out, STAMP, 'map',
+                                                                        **case)), padding)
+
+
+def test_reused_stream_buffer_leaves_nothing_stale():
+    big = make_output(n_strands=200, guides=16, seed=5)
+    small = with_non_finite(make_output(n_strands=9, seed=6))
+    for out in (big, small, big, small):
+        fast = M.build_marker_array_serialized(out, STAMP, 'world', head=HEAD, previous_count=99)
+        assert fast == M._marker_array_cdr_numpy(out, STAMP, 'world', HEAD, 1000, 99,
+                                                 M.STRANDS_PER_MARKER, M.LINE_WIDTH)
+
+
+@pytest.mark.parametrize('in_place', [True, False])
+def test_marker_bytes_written_in_place_or_copied_out(in_place, monkeypatch):
+    """The stream is written into a new bytes object (C API) or into scratch and copied."""
+    if not in_place:
+        monkeypatch.setattr(M, '_BYTES_API', None)
+    elif M._BYTES_API is None:
+        pytest.skip('no CPython C API through ctypes')
+    for out in (make_output(n_strands=60, seed=7), with_non_finite(make_output(seed=8))):
+        fast = M.build_marker_array_serialized(out, STAMP, 'world', head=HEAD, previous_count=9)
+        assert type(fast) is bytes
+        expected = M._marker_array_cdr_numpy(out, STAMP, 'world', HEAD, 1000, 9,
+                                             M.STRANDS_PER_MARKER, M.LINE_WIDTH)
+        assert fast == expected and hash(fast) == hash(expected)
+        assert deserialize_message(fast, MarkerArray) == M.build_marker_array(
+            out, STAMP, 'world', head=HEAD, previous_count=9)
+
+
+@pytest.mark.parametrize('field, index, value', [('curve_index', 4, 10 ** 6),
+                                                 ('curve_index', 7, -1),
+                                                 ('curve_offset', 3, 10 ** 6)])
+@pytest.mark.parametrize('non_finite', [False, True])
+def test_bad_curve_indices_raise(field, index, value, non_finite):
+    out = make_output(n_strands=12)
+    if non_finite:
+        out = with_non_finite(out)
+    getattr(out, field)[index] = value
+    with pytest.raises(IndexError):
+        M.build_marker_array_serialized(out, STAMP, 'world', head=HEAD)
 
 
 def test_marker_content_follows_the_curves():
@@ -331,8 +427,13 @@ def benchmark(repeats=30):
     obj = M.build_marker_array(out, STAMP, 'world', head=HEAD)
     cases = [
         ('build_point_cloud', lambda: M.build_point_cloud(out, STAMP, 'world'), repeats),
+        ('build_point_cloud_reference (NumPy)',
+         lambda: M.build_point_cloud_reference(out, STAMP, 'world'), repeats),
         ('build_marker_array_serialized',
          lambda: M.build_marker_array_serialized(out, STAMP, 'world', head=HEAD), repeats),
+        ('_marker_array_cdr_numpy (NumPy)',
+         lambda: M._marker_array_cdr_numpy(out, STAMP, 'world', HEAD, 1000, None,
+                                           M.STRANDS_PER_MARKER, M.LINE_WIDTH), repeats),
         ('build_marker_array (object)',
          lambda: M.build_marker_array(out, STAMP, 'world', head=HEAD), 5),
         ('build_marker_array_reference',

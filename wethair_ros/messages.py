@@ -9,9 +9,9 @@ guides and refined, in the order of the output::
     offset 20 strand uint32, 24 refined uint8 (25..27 zero padding), 28 rgb float32
 
 ``rgb`` is the 0x00RRGGBB integer of the saturation colour reinterpreted as float32, as RViz's
-"RGB8" colour transformer expects (the top byte is 0, so it is never NaN). The points are
-written column by column straight into the message's ``array('B')`` through a NumPy view: one
-allocation, no copy.
+"RGB8" colour transformer expects (the top byte is 0, so it is never NaN). One numba pass
+writes the rows (and drops the non-finite ones) straight into the message's ``array('B')``:
+one allocation, no copy. :func:`build_point_cloud_reference` is the same in plain NumPy.
 
 ``hair/markers`` (``visualization_msgs/MarkerArray``):
 
@@ -32,22 +32,37 @@ allocation, no copy.
 Non-finite input is never published (``is_dense`` is True): points with a non-finite
 position, saturation or density (or beyond float32 range) are dropped from the cloud (its
 ``width`` then is below ``output.count``); line segments with a non-finite end are dropped;
-a non-finite saturation colours as dry. The finite case costs one reduction.
+a non-finite saturation colours as dry. The finite case costs nothing extra: the kernels
+check every value as they write it (the markers are laid out for all segments first and
+laid out again from the counted finite ones only when a drawn vertex is not finite).
 
-Speed (1000 strands x 32 guides + 8000 refined, 74k LINE_LIST vertices): a Python ``Point``
-costs about 1 us to make, and rclpy converts every Point again through Python attribute
-access when a message object is published (about 80 ms for this MarkerArray). So the node
-publishes ``hair/markers`` as bytes: :func:`build_marker_array_serialized` writes the CDR
-stream with NumPy (about 1.2 ms; the exact bytes ``rclpy.serialization.serialize_message``
-makes, with the padding zeroed), and ``Publisher.publish`` accepts ``bytes``.
-:func:`build_marker_array` makes the equal message object about 10x faster than the obvious
-:func:`build_marker_array_reference` (30 ms against 340 ms), for callers that need an object
-(tests, tools); it is still far too slow to publish every frame.
+Speed. A Python ``Point`` costs about 1 us to make, and rclpy converts every Point again
+through Python attribute access when a message object is published (about 80 ms for the
+MarkerArray below). So the node publishes ``hair/markers`` as bytes (``Publisher.publish``
+accepts ``bytes``): :func:`build_marker_array_serialized` lays out the small CDR headers in
+Python (from the per-marker vertex counts) and a numba kernel gathers every vertex (float64
+xyz, float32 RGBA palette colour) straight to its final offset, in the ``bytes`` object
+itself (made with ``PyBytes_FromStringAndSize(NULL, n)`` through ctypes; else in a reused
+buffer, then copied once). The exact bytes ``rclpy.serialization.serialize_message`` makes,
+padding zeroed; :func:`_marker_array_cdr_numpy` is the former NumPy gather + join, kept as
+the reference. Measured at 1000 strands x 32 particles soaked and shaking (about 45k points
+with 13k refined, 80k LINE_LIST vertices, a 3.2 MB MarkerArray, a 1.4 MB cloud), on the
+2-core benchmark machine, each call right after a fresh simulation step (as
+``bench.time_messages``), medians over runs: the PointCloud2 in 0.9-1.2 ms (NumPy:
+2.3-3.1 ms) and the serialised MarkerArray in 2.3-2.9 ms (NumPy: 5.5-7 ms), about 2.5x
+faster each; called in a loop with warm caches 0.75 and 1.5 ms (NumPy: 2.0 and 3.5 ms). The
+machine is noisy (the other core was often busy): compare within one run. The marker kernel
+is mostly memory traffic (3.2 MB written); it stays serial because a ``prange`` over the
+markers stalls whenever the other core is busy. :func:`build_marker_array` makes the equal message
+object about 5x faster than the obvious :func:`build_marker_array_reference` (140 ms against
+780 ms), for callers that need an object (tests, tools); it is far too slow to publish every
+frame. numba compiles the kernels once (seconds) and caches them (``cache=True``).
 
 Stamps are ``builtin_interfaces/Time`` (e.g. ``node.get_clock().now().to_msg()``).
 """
 
 import array
+import ctypes
 import math
 import struct
 import threading
@@ -56,6 +71,7 @@ from itertools import repeat
 from typing import NamedTuple, Sequence
 
 import numpy as np
+from numba import njit
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
 from sensor_msgs.msg import PointCloud2, PointField
 from std_msgs.msg import ColorRGBA, Header
@@ -80,16 +96,35 @@ def _palette():
 
 SATURATION_PALETTE = _palette()                  # (256, 4) float32 RGBA
 _RGB8 = np.rint(SATURATION_PALETTE[:, :3].astype(np.float64) * 255.0).astype(np.uint32)
+_PALETTE_WORDS = SATURATION_PALETTE.view('<u8')   # (256, 2): each RGBA as 2 uint64 words
 PACKED_RGB = (_RGB8[:, 0] << 16) | (_RGB8[:, 1] << 8) | _RGB8[:, 2]   # (256,) 0x00RRGGBB
 
 
 def saturation_level(saturation):
-    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; NaN -> 0, dry)."""
+    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; non-finite -> 0, dry)."""
     level = np.fmax(saturation, 0.0)          # fmax, unlike clip, maps NaN to 0
+    level[level == np.inf] = 0.0              # +inf too is dry, as in _reference_colour
     np.fmin(level, 1.0, out=level)
     level *= PALETTE_LEVELS - 1.0
     level += 0.5
     return level.astype(np.intp)
+
+
+@njit(cache=True)
+def _level(saturation):
+    """:func:`saturation_level` of one float64 (the same operations, so the same result)."""
+    level = saturation if saturation > 0.0 else 0.0      # NaN -> 0, like fmax
+    if level > 1.0:
+        level = 0.0 if level == math.inf else 1.0
+    return int(level * (PALETTE_LEVELS - 1.0) + 0.5)
+
+
+def _as(dtype, values):
+    """``values`` as a C-contiguous array of ``dtype`` (no copy when it already is one).
+
+    The numba kernels then see one type signature each, compiled (and cached) once.
+    """
+    return np.ascontiguousarray(values, dtype=dtype)
 
 
 # --- hair/points -------------------------------------------------------------------------
@@ -120,26 +155,38 @@ def _fill_points(words, output):
     ints[:, 7] = np.take(PACKED_RGB, saturation_level(output.saturation))
 
 
-def build_point_cloud(output, stamp, frame_id):
-    """PointCloud2 of every particle of ``output`` (layout in the module docstring).
+@njit(cache=True)
+def _point_rows(positions, saturation, density, strand, refined, packed_rgb, words, ints):
+    """Fill the rows of ``words`` / ``ints`` (two views of one (K, 8) buffer); return rows.
 
-    ``stamp`` is a ``builtin_interfaces/Time``. Rows with a non-finite value are dropped.
+    One pass: float64 -> float32, the palette level, the packed rgb and the finiteness
+    check. Every point is written at the next free row, which only advances when its x, y,
+    z, saturation and density are finite in float32, so a dropped point is overwritten by
+    the next one (branch-free). Same values as :func:`_fill_points`.
     """
-    n = output.count
-    # The points are written straight into the message's array('B'): one allocation, no
-    # copy (fresh memory costs a page fault per 4 kB, which dominates a copy of 1.3 MB).
-    data = _ONE_BYTE * (n * POINT_STEP)
-    words = np.frombuffer(data, dtype='<f4').reshape(n, POINT_STEP // 4)
-    _fill_points(words, output)
-    # One contiguous reduction detects any NaN or inf (the integer columns read as float32
-    # are small denormals, never NaN); a float32 overflow of the sum only costs the exact
-    # row check.
-    if n and not math.isfinite(np.add.reduce(words.reshape(-1))):
-        words = words[np.isfinite(words[:, 0:5]).all(axis=1)]
-        n = words.shape[0]
-        data = array.array('B')
-        data.frombytes(memoryview(words).cast('B'))
-    del words              # release the buffer export, so the array stays resizable
+    j = 0
+    for i in range(positions.shape[0]):
+        x = np.float32(positions[i, 0])
+        y = np.float32(positions[i, 1])
+        z = np.float32(positions[i, 2])
+        s = saturation[i]
+        s32 = np.float32(s)
+        d = np.float32(density[i])
+        words[j, 0] = x
+        words[j, 1] = y
+        words[j, 2] = z
+        words[j, 3] = s32
+        words[j, 4] = d
+        ints[j, 5] = strand[i]
+        ints[j, 6] = refined[i]        # little endian: the uint8 at byte 24, zeros after it
+        ints[j, 7] = packed_rgb[_level(s)]
+        # v - v is 0 for a finite v and NaN for NaN or inf: the sum is 0 iff all are finite
+        j += ((x - x) + (y - y) + (z - z) + (s32 - s32) + (d - d)) == 0.0
+    return j
+
+
+def _point_cloud_message(data, n, stamp, frame_id):
+    """The PointCloud2 around ``data`` (an ``array('B')`` of ``n`` points, taken, not copied)."""
     msg = PointCloud2()
     msg.header = Header(stamp=stamp, frame_id=frame_id)
     msg.height = 1
@@ -152,6 +199,46 @@ def build_point_cloud(output, stamp, frame_id):
     msg._data = data      # the generated setter would copy the 1.3 MB again (array('B', data))
     msg.is_dense = True
     return msg
+
+
+def build_point_cloud(output, stamp, frame_id):
+    """PointCloud2 of every particle of ``output`` (layout in the module docstring).
+
+    ``stamp`` is a ``builtin_interfaces/Time``. Rows with a non-finite value are dropped.
+    One numba pass writes the rows straight into the message's ``array('B')``; equal to
+    :func:`build_point_cloud_reference`.
+    """
+    n = output.count
+    # One allocation, no copy (fresh memory costs a page fault per 4 kB, which dominates a
+    # copy of 1.4 MB).
+    data = _ONE_BYTE * (n * POINT_STEP)
+    words = np.frombuffer(data, dtype='<f4').reshape(n, POINT_STEP // 4)
+    kept = _point_rows(_as('<f8', output.positions).reshape(n, 3), _as('<f8', output.saturation),
+                       _as('<f8', output.density), _as('<u4', output.strand),
+                       _as('u1', output.refined), PACKED_RGB, words, words.view('<u4'))
+    del words              # release the buffer export, so the array stays resizable
+    if kept < n:
+        del data[kept * POINT_STEP:]
+    return _point_cloud_message(data, kept, stamp, frame_id)
+
+
+def build_point_cloud_reference(output, stamp, frame_id):
+    """:func:`build_point_cloud` in plain NumPy, column by column (for tests and benchmarks)."""
+    n = output.count
+    data = _ONE_BYTE * (n * POINT_STEP)
+    words = np.frombuffer(data, dtype='<f4').reshape(n, POINT_STEP // 4)
+    _fill_points(words, output)
+    # One contiguous reduction detects any NaN or inf (the integer columns read as float32
+    # are small denormals, never NaN); a float32 overflow of the sum only costs the exact
+    # row check.
+    if n and not math.isfinite(np.add.reduce(words.reshape(-1))):
+        words = words[np.isfinite(words[:, 0:5]).all(axis=1)]
+        n = words.shape[0]
+        data = array.array('B')
+        if n:                  # (memoryview cannot cast a view with no rows)
+            data.frombytes(memoryview(words).cast('B'))
+    del words              # release the buffer export, so the array stays resizable
+    return _point_cloud_message(data, n, stamp, frame_id)
 
 
 _NUMPY_OF_DATATYPE = {PointField.INT8: 'i1', PointField.UINT8: 'u1', PointField.INT16: 'i2',
@@ -289,6 +376,8 @@ class _CdrWriter:
         self.parts = [_LITTLE_ENDIAN_CDR]
         self.pos = 0
         self.padding = padding     # list collecting (offset, length) of padding, or None
+        self.blocks = []           # body offsets of the reserved blocks (see block())
+        self.block_sizes = []
 
     def align(self, alignment):
         pad = -self.pos % alignment
@@ -318,8 +407,50 @@ class _CdrWriter:
             self.parts.append(memoryview(values).cast('B'))
             self.pos += values.nbytes
 
+    def block(self, count, itemsize, alignment):
+        """Like :meth:`array` for ``count`` elements of ``itemsize`` bytes, written later.
+
+        Reserves the bytes and appends their offset in the CDR body (counted from the end of
+        the encapsulation header, like :attr:`pos`; -1 when empty) to :attr:`blocks`.
+        """
+        self.pack('<I', 4, count)
+        if not count:
+            self.blocks.append(-1)
+            return
+        self.align(alignment)
+        self.blocks.append(self.pos)
+        self.block_sizes.append(count * itemsize)
+        self.parts.append(None)
+        self.pos += count * itemsize
+
+    def raw(self, data, padding):
+        """Append ``data`` written at a 4-aligned offset, with its ``padding`` runs."""
+        assert self.pos % 4 == 0
+        if self.padding is not None:
+            self.padding.extend((self.pos + 4 + offset, length) for offset, length in padding)
+        self.parts.append(data)
+        self.pos += len(data)
+
     def getvalue(self):
         return b''.join(self.parts)
+
+    def chunks(self):
+        """``(offset, bytes)`` of the runs of written bytes around the reserved blocks.
+
+        Offsets count from the start of the stream (the encapsulation header is at 0 .. 3).
+        """
+        chunks, run, start, offset = [], [], 0, 0
+        sizes = iter(self.block_sizes)
+        for part in self.parts:
+            if part is None:
+                chunks.append((start, b''.join(run)))
+                offset += next(sizes)
+                run, start = [], offset
+            else:
+                run.append(part)
+                offset += len(part)
+        chunks.append((start, b''.join(run)))
+        return chunks
 
 
 def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, action,
@@ -333,9 +464,18 @@ def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, actio
     cdr.pack('<10d', 8, *pose, *scale)                 # pose (position, orientation), scale
     cdr.pack('<4f', 4, *color)
     cdr.pack('<iI?', 4, 0, 0, False)                   # lifetime, frame_locked
-    empty = np.empty((0, 3))
-    cdr.array(empty if points is None else points, 8)  # geometry_msgs/Point[]: 3 float64
-    cdr.array(empty if colors is None else colors, 4)  # std_msgs/ColorRGBA[]: 4 float32
+    if isinstance(points, int):                        # reserved: filled in afterwards
+        cdr.block(points, 24, 8)                       # geometry_msgs/Point[]: 3 float64
+        cdr.block(points, 16, 4)                       # std_msgs/ColorRGBA[]: 4 float32
+    else:
+        empty = np.empty((0, 3))
+        cdr.array(empty if points is None else points, 8)
+        cdr.array(empty if colors is None else colors, 4)
+    cdr.raw(*_MARKER_TAIL)                             # the default fields after colors
+
+
+def _write_marker_tail(cdr):
+    """The fields after ``colors``, all defaults; no field is 8-aligned."""
     cdr.string('')                                     # texture_resource
     cdr.pack('<iI', 4, 0, 0)                           # texture.header.stamp
     cdr.string('')                                     # texture.header.frame_id
@@ -349,13 +489,30 @@ def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, actio
     cdr.pack('<?', 1, False)                           # mesh_use_embedded_materials
 
 
-def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
-                      strands_per_marker, line_width, padding=None):
-    ends, bounds = _line_list(output, max_strands, strands_per_marker)
-    xyz, rgba, _ = _line_vertices(output, ends, reuse=True)
-    count = len(bounds) - 1 + (head is not None)
-    sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+def _marker_tail():
+    """Bytes and padding runs (relative) of :func:`_write_marker_tail` at a 4-aligned offset.
+
+    ``colors`` always ends 4-aligned and the tail's alignments are at most 4, so these bytes
+    are the same wherever a marker starts.
+    """
+    padding = []
     cdr = _CdrWriter(padding)
+    _write_marker_tail(cdr)
+    return cdr.getvalue()[len(_LITTLE_ENDIAN_CDR):], tuple(
+        (offset - len(_LITTLE_ENDIAN_CDR), length) for offset, length in padding)
+
+
+_MARKER_TAIL = _marker_tail()
+
+
+def _write_markers(cdr, stamp, frame_id, head, previous_count, line_width, vertices):
+    """The MarkerArray: DELETEALL if the count shrinks, the head, a LINE_LIST per vertices[k].
+
+    ``vertices[k]`` is the ``(points, colors)`` of strands marker ``k`` for
+    :func:`_write_marker`: two arrays, or a vertex count and None to reserve the blocks.
+    """
+    count = len(vertices) + (head is not None)
+    sec, nanosec = int(stamp.sec), int(stamp.nanosec)
     delete_all = previous_count is not None and count < previous_count
     cdr.pack('<I', 4, count + delete_all)
     if delete_all:
@@ -364,12 +521,247 @@ def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count
         position, orientation, diameters = _head_pose(head)
         _write_marker(cdr, sec, nanosec, frame_id, 'head', 0, Marker.SPHERE, Marker.ADD,
                       (*position, *orientation), diameters, HEAD_RGBA)
-    for k in range(len(bounds) - 1):
-        lo, hi = bounds[k], bounds[k + 1]
+    for k, (points, colors) in enumerate(vertices):
         _write_marker(cdr, sec, nanosec, frame_id, 'strands', k, Marker.LINE_LIST, Marker.ADD,
                       _IDENTITY_POSE, (line_width, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0),
-                      xyz[lo:hi], rgba[lo:hi])
+                      points, colors)
+
+
+def _marker_array_cdr_numpy(output, stamp, frame_id, head, max_strands, previous_count,
+                            strands_per_marker, line_width, padding=None):
+    """The CDR bytes with NumPy gathers and a join (the reference of the numba path)."""
+    ends, bounds = _line_list(output, max_strands, strands_per_marker)
+    xyz, rgba, _ = _line_vertices(output, ends, reuse=True)
+    cdr = _CdrWriter(padding)
+    _write_markers(cdr, stamp, frame_id, head, previous_count, line_width,
+                   [(xyz[lo:hi], rgba[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])])
     return cdr.getvalue()
+
+
+@njit(cache=True)
+def _finite_row(positions, i):
+    return (math.isfinite(positions[i, 0]) and math.isfinite(positions[i, 1])
+            and math.isfinite(positions[i, 2]))
+
+
+@njit(cache=True)
+def _count_segments(positions, n_points, curve_index, curve_offset, curve_count, picked,
+                    strands_per_marker, per_marker):
+    """Add the finite segments of drawn strand ``j`` to ``per_marker[j // strands_per_marker]``.
+
+    Returns False if a curve or one of its indices is out of range (nothing is read there).
+    """
+    for j in range(picked.shape[0]):
+        s = picked[j]
+        o = curve_offset[s]
+        c = curve_count[s]
+        if c < 2:
+            continue
+        if o < 0 or o + c > curve_index.shape[0]:
+            return False
+        kept = 0
+        for p in range(o, o + c - 1):
+            a = curve_index[p]
+            b = curve_index[p + 1]
+            if a < 0 or a >= n_points or b < 0 or b >= n_points:
+                return False
+            if _finite_row(positions, a) and _finite_row(positions, b):
+                kept += 1
+        per_marker[j // strands_per_marker] += kept
+    return True
+
+
+_FILLED, _OUT_OF_RANGE, _NOT_FINITE = 0, 1, 2     # results of _fill_line_vertices
+
+
+@njit(cache=True)
+def _fill_line_vertices(positions, n_points, saturation, palette, curve_index, curve_offset,
+                        curve_count, picked, strands_per_marker, xyz_start, rgba_start,
+                        xyz, rgba, expect_finite):
+    """Write both ends of every finite segment straight to their place in the CDR stream.
+
+    Marker ``k`` (drawn strands ``k * strands_per_marker ..``) has its points from
+    ``xyz[xyz_start[k]]`` (3 float64 each) and its colours from ``rgba[rgba_start[k]]``
+    (2 uint64 each: the float32 RGBA ``palette`` row of the saturation level, viewed as
+    uint64); ``xyz`` and ``rgba`` view the same buffer. Each curve vertex is read, checked
+    and coloured once. Returns ``_FILLED``, or stops and returns ``_OUT_OF_RANGE`` at a curve
+    or an index out of range (never reading there) or, with ``expect_finite``,
+    ``_NOT_FINITE`` at a segment with a non-finite end (else such segments are skipped).
+
+    Serial on purpose: a ``prange`` over the markers was 20 % faster on an idle 2-core
+    machine, but several times slower whenever the other core was busy.
+    """
+    k = -1
+    v = 0
+    w = 0
+    for j in range(picked.shape[0]):
+        if j // strands_per_marker != k:
+            k = j // strands_per_marker
+            v = xyz_start[k]
+            w = rgba_start[k]
+        s = picked[j]
+        o = curve_offset[s]
+        c = curve_count[s]
+        if c < 2:
+            continue
+        if o < 0 or o + c > curve_index.shape[0] or not 0 <= curve_index[o] < n_points:
+            return _OUT_OF_RANGE
+        a = curve_index[o]
+        ax, ay, az = positions[a, 0], positions[a, 1], positions[a, 2]
+        a_finite = math.isfinite(ax) and math.isfinite(ay) and math.isfinite(az)
+        la = _level(saturation[a])
+        for p in range(o + 1, o + c):
+            b = curve_index[p]
+            if b < 0 or b >= n_points:
+                return _OUT_OF_RANGE
+            bx, by, bz = positions[b, 0], positions[b, 1], positions[b, 2]
+            b_finite = math.isfinite(bx) and math.isfinite(by) and math.isfinite(bz)
+            lb = _level(saturation[b])
+            if a_finite and b_finite:
+                xyz[v] = ax
+                xyz[v + 1] = ay
+                xyz[v + 2] = az
+                xyz[v + 3] = bx
+                xyz[v + 4] = by
+                xyz[v + 5] = bz
+                rgba[w] = palette[la, 0]
+                rgba[w + 1] = palette[la, 1]
+                rgba[w + 2] = palette[lb, 0]
+                rgba[w + 3] = palette[lb, 1]
+                v += 6
+                w += 4
+            elif expect_finite:
+                return _NOT_FINITE
+            ax, ay, az, a_finite, la = bx, by, bz, b_finite, lb
+    return _FILLED
+
+
+def _index_array(values):
+    """Indices as int32 when they are int32 (the simulator's), else as int64."""
+    return _as('<i4' if np.asarray(values).dtype == np.int32 else '<i8', values)
+
+
+def _python_bytes_api():
+    """Private ctypes prototypes of the C API that fills a new bytes object, or None.
+
+    ``PyBytes_FromStringAndSize(NULL, size)`` makes a bytes object with uninitialised
+    contents which the C API allows to be written until the object is shared (see
+    ``PyBytes_AsString``); ``PyMemoryView_FromMemory`` exposes them writable to NumPy.
+    """
+    try:
+        api = ctypes.pythonapi
+        new = ctypes.PYFUNCTYPE(ctypes.py_object, ctypes.c_char_p, ctypes.c_ssize_t)(
+            ('PyBytes_FromStringAndSize', api))
+        address = ctypes.PYFUNCTYPE(ctypes.c_void_p, ctypes.py_object)(
+            ('PyBytes_AsString', api))
+        memory = ctypes.PYFUNCTYPE(ctypes.py_object, ctypes.c_void_p, ctypes.c_ssize_t,
+                                   ctypes.c_int)(('PyMemoryView_FromMemory', api))
+    except (AttributeError, OSError, TypeError):     # not CPython
+        return None
+    return new, address, memory
+
+
+_BYTES_API = _python_bytes_api()
+_PyBUF_WRITE = 0x200
+
+
+def _new_stream(size):
+    """``(result, stream)``: where to write a serialised message of ``size`` bytes.
+
+    ``stream`` is a writable uint8 array of ``size`` bytes. With the C API, ``result`` is a
+    new ``bytes`` object and ``stream`` its contents, so the message is written in place
+    (saving a copy of megabytes); the caller must drop ``stream`` before ``result`` is
+    shared. Otherwise ``result`` is None and ``stream`` a per-thread reused buffer (valid
+    until the next call in the thread) for the caller to copy out.
+    """
+    if _BYTES_API is not None and size > 1:    # sizes 0 and 1 may be shared singletons
+        new, address, memory = _BYTES_API
+        result = new(None, size)
+        stream = np.frombuffer(memory(address(result), size, _PyBUF_WRITE), dtype=np.uint8)
+        return result, stream
+    buffer = getattr(_scratch, 'stream', None)
+    if buffer is None or buffer.shape[0] < size:
+        # only grows: fresh megabytes cost a page fault per 4 kB
+        buffer = _scratch.stream = np.empty(size + size // 4 + 4096, dtype=np.uint8)
+    return None, buffer[:size]
+
+
+def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
+                      strands_per_marker, line_width, padding=None):
+    """The CDR bytes: small headers from Python, vertices by numba at their final offsets.
+
+    ``padding`` (a list or None) collects the (offset, length) of every padding run. Equal
+    to :func:`_marker_array_cdr_numpy`.
+    """
+    positions = _as('<f8', output.positions).reshape(-1, 3)
+    saturation = _as('<f8', output.saturation)
+    curve_index = _index_array(output.curve_index)
+    curve_offset = _index_array(output.curve_offset)
+    curve_count = _index_array(output.curve_count)
+    spm = int(strands_per_marker)
+    picked = drawn_strands(len(curve_count), max_strands)
+    n_points = min(positions.shape[0], saturation.shape[0])
+    curves = (positions, n_points, saturation, _PALETTE_WORDS, curve_index, curve_offset,
+              curve_count, picked, spm)
+    # Optimistic first: every segment drawn, so the per-marker counts come from curve_count
+    # and the kernel is the only pass over the vertices. At a non-finite vertex it stops,
+    # and the stream is laid out again from the counted finite segments.
+    segments = np.maximum(np.take(curve_count, picked).astype(np.int64) - 1, 0)
+    per_marker = np.add.reduceat(segments, np.arange(0, len(picked), spm)) \
+        if len(picked) else segments
+    status, result, padding_runs = _write_stream(curves, per_marker, stamp, frame_id, head,
+                                                 previous_count, line_width, True)
+    if status == _NOT_FINITE:
+        per_marker = np.zeros(len(per_marker), np.int64)
+        if not _count_segments(positions, n_points, curve_index, curve_offset, curve_count,
+                               picked, spm, per_marker):
+            status = _OUT_OF_RANGE
+        else:
+            status, result, padding_runs = _write_stream(
+                curves, per_marker, stamp, frame_id, head, previous_count, line_width, False)
+    if status == _OUT_OF_RANGE:
+        raise IndexError('a strand curve or curve index is out of range')
+    if padding is not None:
+        padding.extend(padding_runs)
+    return result
+
+
+def _write_stream(curves, per_marker, stamp, frame_id, head, previous_count, line_width,
+                  expect_finite):
+    """Lay out and write the CDR stream with ``per_marker`` segments per strands marker.
+
+    Returns ``(status of _fill_line_vertices, bytes or None, padding runs)``.
+    """
+    padding = []
+    cdr = _CdrWriter(padding)
+    _write_markers(cdr, stamp, frame_id, head, previous_count, line_width,
+                   [(2 * int(m), None) for m in per_marker])
+    # A body offset p (from the end of the 4-byte encapsulation header) is stream[4 + p].
+    # The points blocks start at p = 0 mod 8, the colour blocks at p = 4 mod 8 (right after
+    # the count following a points block of 24 bytes per vertex), so the float64 view
+    # starts at stream[4] and the colour (2 uint64 per RGBA) view at stream[8]. They may
+    # be unaligned in memory (numba then writes unaligned, fine on x86-64 and arm64).
+    total = cdr.pos + 4
+    result, stream = _new_stream(total)
+    for offset, chunk in cdr.chunks():
+        stream[offset:offset + len(chunk)] = np.frombuffer(chunk, np.uint8)
+    status = _FILLED
+    if cdr.block_sizes:
+        blocks = np.array(cdr.blocks, dtype=np.int64).reshape(-1, 2)
+        drawn = blocks[:, 0] >= 0                   # -1: an empty marker (nothing written)
+        assert np.all(blocks[drawn, 0] % 8 == 0) and np.all(blocks[drawn, 1] % 8 == 4)
+        words = (total - 8) // 8
+        xyz = stream[4:4 + 8 * words].view('<f8')
+        rgba = stream[8:8 + 8 * words].view('<u8')
+        status = _fill_line_vertices(*curves, blocks[:, 0] // 8, (blocks[:, 1] - 4) // 8,
+                                     xyz, rgba, expect_finite)
+        del xyz, rgba
+    if status != _FILLED:
+        return status, None, padding
+    if result is None:
+        return status, stream.tobytes(), padding
+    del stream               # nothing may write into result once it is returned
+    return status, result, padding
 
 
 def build_marker_array_serialized(output, stamp, frame_id, head=None, max_strands=1000,

@@ -147,9 +147,17 @@ class WetHairNode(Node):
             raise ConfigError(str(e)) from None
         compile_kernels(self.config)
         self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
+        self._build_messages(self.sim.output)           # and the message builders' kernels
         self.sim.reset()
         self.sim.steps, self.sim.sim_time = 0, 0.0
         self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
+
+    def _build_messages(self, output):
+        """Build both messages once, unpublished: their numba kernels load (or compile) now."""
+        stamp = self.get_clock().now().to_msg()
+        build_point_cloud(output, stamp, self.config['frame_id'])
+        build_marker_array_serialized(output, stamp, self.config['frame_id'],
+                                      max_strands=self.config['markers.max_strands'])
 
     def _open_rerun(self):
         c = self.config
