@@ -45,8 +45,9 @@ from sensor_msgs.msg import PointCloud2  # noqa: E402
 from std_msgs.msg import Float32  # noqa: E402
 
 from wethair_ros import parameters  # noqa: E402
+from wethair_ros.interface import diagnostic_values  # noqa: E402
 from wethair_ros.messages import decode_point_cloud  # noqa: E402
-from wethair_ros.processes import stop_process  # noqa: E402
+from wethair_ros.processes import child_env, stop_process  # noqa: E402
 from wethair_ros.sim.groom import from_params as groom_from_params  # noqa: E402
 from wethair_ros.sim.transforms import quat_from_axis_angle  # noqa: E402
 
@@ -89,24 +90,13 @@ def parse_args(argv=None):
     return parser.parse_args(argv)
 
 
-def ros_env(domain):
-    """Environment of a process on DDS domain ``domain``, this host only."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
-    env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_soak_log_'))
-    return env
-
-
 def start_node(params, domain, log_path):
     """``python -m wethair_ros.node --ros-args -p ...`` with its output in ``log_path``."""
     cmd = [sys.executable, '-m', 'wethair_ros.node', '--ros-args']
     for name, value in params.items():
         cmd += ['-p', f'{name}:={value}']
     with open(log_path, 'w') as log:
-        return subprocess.Popen(cmd, env=ros_env(domain), cwd=str(REPO), stdout=log,
+        return subprocess.Popen(cmd, env=child_env(domain), cwd=str(REPO), stdout=log,
                                 stderr=subprocess.STDOUT)
 
 
@@ -258,12 +248,7 @@ class Listener:
         for status in msg.status:
             if 'wet hair' not in status.name:
                 continue
-            values = {}
-            for kv in status.values:
-                try:
-                    values[kv.key] = float(kv.value)
-                except ValueError:
-                    values[kv.key] = kv.value
+            values = diagnostic_values(status)
             values['t'] = time.monotonic()
             self.diagnostics.append(values)
 

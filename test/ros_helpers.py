@@ -1,6 +1,5 @@
 """Run the node under test in its own process and talk to it over DDS from this one."""
 
-import os
 import pathlib
 import signal
 import subprocess
@@ -11,20 +10,14 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from wethair_ros.processes import stop_process
+from wethair_ros.processes import child_env, stop_process
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 
 
 def ros_env(domain_id):
     """Environment of a node process isolated on ``domain_id`` and on this host."""
-    env = dict(os.environ)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_test_log_'))
-    env['PYTHONUNBUFFERED'] = '1'
-    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
-    return env
+    return child_env(domain_id)
 
 
 def ros_args(params):

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from wethair_ros.sim.neighbours import (SpatialHash, cell_runs, hash_cell, neighbours_reference,
-                                        next_power_of_two)
+from wethair_ros.sim.neighbours import (DISJOINT_TABLE, MAX_DISJOINT_RUN, SpatialHash, cell_runs,
+                                        hash_cell, neighbours_reference, next_power_of_two)
 
 
 def clouds(seed=0):
@@ -127,3 +127,28 @@ def test_capacity_is_enforced():
         grid.build(np.zeros((11, 3)))
     with pytest.raises(ValueError):
         grid.query_pairs(0.02)
+
+
+def overlapping_columns(table, centre, run):
+    """Whether two of the 3 x 3 columns around ``centre`` share a bucket in runs of ``run``."""
+    mask = table - 1
+    cx, cy, cz = centre
+    starts = [int(hash_cell(cx + dx, cy + dy, cz, mask)) for dx in range(-1, 2)
+              for dy in range(-1, 2)]
+    taken = set()
+    for b in starts:
+        buckets = {(b + k) & mask for k in range(run)}
+        if taken & buckets:
+            return True
+        taken |= buckets
+    return False
+
+
+def test_query_columns_never_share_a_bucket_in_large_tables():
+    """Why queries skip merging their runs from DISJOINT_TABLE buckets on (neighbours docs)."""
+    rng = np.random.default_rng(5)
+    centres = [tuple(int(v) for v in c) for c in rng.integers(-10 ** 6, 10 ** 6, (200, 3))]
+    for bits in range(int(DISJOINT_TABLE).bit_length() - 1, 25):
+        assert not any(overlapping_columns(1 << bits, c, MAX_DISJOINT_RUN) for c in centres)
+    # Just below, some columns of some query do share buckets: the merge is needed there.
+    assert any(overlapping_columns(DISJOINT_TABLE // 2, c, MAX_DISJOINT_RUN) for c in centres)

@@ -30,6 +30,7 @@ from std_msgs.msg import Float32
 
 from ros_helpers import NodeProcess, Probe, REPO, ros_env
 from wethair_ros import node as node_module, parameters
+from wethair_ros.interface import diagnostic_values
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.node import WetHairNode
 from wethair_ros.sim.hairfile import write_hair
@@ -79,12 +80,7 @@ class Diagnostics:
     def _on(self, msg):
         for status in msg.status:
             if 'wet hair' in status.name:
-                values = {}
-                for kv in status.values:
-                    try:
-                        values[kv.key] = float(kv.value)
-                    except ValueError:
-                        values[kv.key] = kv.value
+                values = diagnostic_values(status)
                 self.values = values
                 self.history.append(values)
 

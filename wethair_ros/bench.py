@@ -50,7 +50,8 @@ import tracemalloc
 import numpy as np
 
 from . import baselines
-from .processes import stop_process
+from .interface import diagnostic_values
+from .processes import child_env, stop_process
 from .sim.adaptive import max_turn_angle
 from .sim.motion import circle, shake
 from .sim.simulator import HairSimulator
@@ -427,14 +428,9 @@ def _proc_rss_mb(pid):
 
 def _ros_env(domain_id, log_dir, numba_cache=None, threads=None):
     """Environment of a node process: isolated on ``domain_id`` and on this host."""
-    env = dict(os.environ)
+    env = child_env(domain_id, log_dir)
     if threads:
         env['NUMBA_NUM_THREADS'] = str(threads)
-    env['ROS_DOMAIN_ID'] = str(domain_id)
-    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    env['PYTHONUNBUFFERED'] = '1'
-    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
-    env['ROS_LOG_DIR'] = log_dir
     if numba_cache is not None:
         env['NUMBA_CACHE_DIR'] = numba_cache
     return env
@@ -535,12 +531,7 @@ class Probe:
         for status in msg.status:
             if status.hardware_id != self.hardware_id:
                 continue
-            values = {}
-            for kv in status.values:
-                try:
-                    values[kv.key] = float(kv.value)
-                except ValueError:
-                    pass
+            values = diagnostic_values(status)
             if 'steps_per_second' in values:
                 self.diagnostics.append((time.monotonic(), values))
 

@@ -15,16 +15,7 @@ import sys
 import tempfile
 import time
 
-from wethair_ros.processes import stop_process
-
-
-def _ros_env():
-    env = dict(os.environ)
-    env.setdefault('ROS_DOMAIN_ID', '42')
-    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_demo_log_'))
-    env['PYTHONUNBUFFERED'] = '1'
-    return env
+from wethair_ros.processes import child_env, stop_process
 
 
 def main(argv=None):
@@ -37,7 +28,7 @@ def main(argv=None):
     ap.add_argument('--motion', default='shake', help='pose player motion')
     args = ap.parse_args(argv)
 
-    env = _ros_env()
+    env = child_env(42, keep_user_domain=True)
     recording = pathlib.Path(args.recording).resolve()
     if recording.exists():
         recording.unlink()

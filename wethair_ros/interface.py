@@ -40,3 +40,18 @@ ENDPOINTS = (
     Endpoint(RESET, 'service', 'std_srvs/srv/Trigger', 'services default',
              'strands back to the rest pose at the current head pose'),
 )
+
+
+def diagnostic_values(status):
+    """The key/value pairs of a ``diagnostic_msgs/DiagnosticStatus`` as a dict.
+
+    Numbers become floats, anything else stays a string (for the readers of ``/diagnostics``:
+    the benchmark, the soak, the tests).
+    """
+    values = {}
+    for kv in status.values:
+        try:
+            values[kv.key] = float(kv.value)
+        except ValueError:
+            values[kv.key] = kv.value
+    return values

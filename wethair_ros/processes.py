@@ -1,7 +1,35 @@
-"""Child processes of the demo, the benchmark, the soak and the tests: stop them as Ctrl-C does."""
+"""Child processes of the demo, benchmark, soak and tests: environment, and a Ctrl-C stop."""
 
+import os
+import pathlib
 import signal
 import subprocess
+import tempfile
+
+REPO = pathlib.Path(__file__).resolve().parent.parent    # so children import this checkout
+
+
+def child_env(domain_id, log_dir=None, keep_user_domain=False):
+    """Environment of a node or player process: DDS on this host only, unbuffered output.
+
+    ``ROS_DOMAIN_ID`` becomes ``domain_id`` (with ``keep_user_domain`` only where the user has
+    not set one, as the demo does), ROS logs go to ``log_dir`` (default: a new temporary
+    directory unless ``ROS_LOG_DIR`` is set) and this checkout comes first on ``PYTHONPATH``.
+    """
+    env = dict(os.environ)
+    if keep_user_domain:
+        env.setdefault('ROS_DOMAIN_ID', str(domain_id))
+        env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    else:
+        env['ROS_DOMAIN_ID'] = str(domain_id)
+        env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env['PYTHONPATH'] = str(REPO) + os.pathsep + env.get('PYTHONPATH', '')
+    if log_dir is not None:
+        env['ROS_LOG_DIR'] = str(log_dir)
+    else:
+        env.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='wethair_log_'))
+    return env
 
 
 def stop_process(proc, timeout, sig=signal.SIGINT):
