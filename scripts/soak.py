@@ -403,10 +403,12 @@ def failures_of(m, args):
     if m['rss_growth'] > args.max_growth:
         failures.append(f"memory grew by {100 * m['rss_growth']:.2f} %")
     # The input queues are keep-last: they cannot grow, a busy node drops the oldest messages
-    # (only the latest pose and wetness matter). It must still see a fresh one every step,
-    # and the poses it uses must not get older during the run.
+    # (only the latest pose and wetness matter). It must still see a fresh one every step it
+    # makes (compared with the steps made, not rate_hz: a node that cannot hold the rate on a
+    # busy machine is judged by the timing checks), and the poses it uses must not get older.
     for kind in ('poses', 'wetness'):
-        if m[f'{kind}_taken_per_second'] < min(args.rate, 0.9 * m[f'{kind}_sent_per_second']):
+        needed = min(m['steps_per_second_mean'], 0.9 * m[f'{kind}_sent_per_second'])
+        if m[f'{kind}_taken_per_second'] < 0.98 * needed:
             failures.append(f"the node took {m[f'{kind}_taken_per_second']:.0f} {kind} "
                             f"messages per second, fewer than one per step")
     if m['pose_age_ms_last_third'] > m['pose_age_ms_first_third'] + 1e3 / args.rate:

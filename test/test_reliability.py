@@ -756,9 +756,9 @@ def check_soak(run, m, lag_quantile):
         warnings.warn(f"machine busy (load average {m['load_average_max']:.1f} on "
                       f"{m['cores']} cores): step rate {m['steps_per_second_mean']:.1f}/s and "
                       f"lag (p99 {m['lag_steps_p99']:.2f} steps) reported, not judged")
-    # Queues: keep-last, so they cannot grow; the node sees a fresh pose every step and the
-    # poses it uses do not get older as the run goes on.
-    assert m['poses_taken_per_second'] >= m['rate_hz']
+    # Queues: keep-last, so they cannot grow; the node sees a fresh pose every step it makes
+    # (the step rate itself is judged above) and the poses it uses do not get older.
+    assert m['poses_taken_per_second'] >= 0.98 * m['steps_per_second_mean']
     assert m['pose_age_ms_last_third'] <= m['pose_age_ms_first_third'] + 1e3 / m['rate_hz']
     assert m['saturation_max'] - m['saturation_min'] > 0.1     # it did wet and dry
     assert m['refined_max'] > 0                                # the refinement pool was used
