@@ -186,7 +186,8 @@ def test_duration_ends_the_player_with_exit_zero(ros):
     context, executor = ros
     probe = Probe(context)
     executor.add_node(probe)
-    process = start_player('motion:=walk', 'duration:=1.5', 'wetness_schedule:=wet')
+    # Long enough for discovery to pair the probe with the new player on a busy machine.
+    process = start_player('motion:=walk', 'duration:=4.0', 'wetness_schedule:=wet')
     try:
         spin_until(executor, lambda: process.poll() is not None)
         assert process.returncode == 0

@@ -505,9 +505,13 @@ def receiver(tmp_path):
     """A headless Rerun server on a free loopback port saving what it receives."""
     port = free_port()
     out = tmp_path / 'received.rrd'
+    # Its own session, SIGINT at its default: the `rerun` wrapper runs the viewer binary as a
+    # child, and a SIGINT ignored by the test process (inherited through exec) would leave
+    # both running, the binary orphaned after a kill of the wrapper.
     proc = subprocess.Popen([RERUN_CLI, '--port', str(port), '--bind', '127.0.0.1',
                              '--save', str(out)], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                            stderr=subprocess.DEVNULL, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     try:
         assert wait_for_port(port), 'rerun --save did not start listening'
         yield port, out, proc
@@ -517,8 +521,12 @@ def receiver(tmp_path):
             try:
                 proc.wait(10)
             except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait()
+                pass
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)     # the viewer binary too, if still there
+        except ProcessLookupError:
+            pass
+        proc.wait()
 
 
 def received_steps(out, proc):
