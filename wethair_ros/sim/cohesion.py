@@ -75,8 +75,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (CHUNKS, FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
-                         gather_sorted, grid_cell, point_runs)
+from .neighbours import (CHUNKS, FASTMATH, SLICES, SpatialHash, chunk_range, gather_sorted,
+                         point_runs, sorted_cell_runs)
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -280,10 +280,8 @@ def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slab
         runs = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-            if k == k0 or cell != last:       # sorted order: runs of particles share a cell
-                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
-                last = cell
+            runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                          cell_start, mask, lo, hi, runs, last)
             if code == SHIFTED:
                 fx, fy, fz = _shifted_force(sx[k], sy[k], sz[k], s_radius[k], s_sat[k],
                                             s_rho[k], s_strand[k], lo, hi, runs, sx, sy, sz,
@@ -390,10 +388,8 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
         runs = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-            if k == k0 or cell != last:   # sorted order: runs of particles share a cell
-                runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
-                last = cell
+            runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                          cell_start, mask, lo, hi, runs, last)
             xk = sx[k]
             yk = sy[k]
             zk = sz[k]

@@ -32,8 +32,8 @@ as hair gathers around the particle. ``reference`` picks the configuration:
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (FASTMATH, SLICES, SpatialHash, cell_runs, chunk_range,
-                         gather_sorted, grid_cell, sum_slices)
+from .neighbours import (FASTMATH, SLICES, SpatialHash, chunk_range, gather_sorted,
+                         sorted_cell_runs, sum_slices)
 
 SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 27 cubes
 REFERENCES = ('rest', 'isolated')
@@ -67,11 +67,8 @@ def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs
                 xi = sx[k]
                 yi = sy[k]
                 zi = sz[k]
-                cell = grid_cell(xi, yi, zi, inv_cell, inv_slab)
-                if k == k0 or cell != last:   # sorted order: runs of particles share a cell
-                    runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo,
-                                     hi)
-                    last = cell
+                runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                              cell_start, mask, lo, hi, runs, last)
                 si = sorted_strand[k]
                 mi = sorted_mass[k]
                 rho = 0.0

@@ -26,10 +26,10 @@ particles) merge the runs of each query (sorted, overlaps joined), which was 60 
 cost.
 
 Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so runs of
-consecutive particles share a cell and reuse the gathered runs)::
+consecutive particles share a cell and reuse the gathered runs, see ``sorted_cell_runs``)::
 
-    cx, cy, cz = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
-    m = cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)   # or point_runs(...)
+    m, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start,
+                               mask, lo, hi, m, last)            # or point_runs(...)
     for t in range(m):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
@@ -211,6 +211,21 @@ def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
                     cell_coord(y - radius, inv_cell), cell_coord(y + radius, inv_cell),
                     cell_coord(z - radius, inv_slab), cell_coord(z + radius, inv_slab),
                     cell_start, mask, lo, hi)
+
+
+@njit(cache=True, inline='always')
+def sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, mask, lo, hi,
+                     runs, last):
+    """``cell_runs`` for sorted particle ``k``; returns ``(runs, cell)``.
+
+    In the sorted order consecutive particles share a cell, so the runs in ``lo, hi`` of the
+    previous particle (``runs`` of them, for cell ``last``) are kept unless ``k`` is the first
+    of its chunk (``k0``) or in another cell.
+    """
+    cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+    if k == k0 or cell != last:
+        runs = cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+    return runs, cell
 
 
 @njit(cache=True)
