@@ -52,7 +52,7 @@ from numba import njit, prange
 from .sim import dftl
 from .sim.adaptive import AdaptiveSampler
 from .sim.cohesion import CONTACT, cohesion_kernel, kernel_c, KERNELS, SLOP
-from .sim.density import kernel_w
+from .sim.density import capped_rho, kernel_w
 from .sim.simulator import HairSimulator, STAGES
 
 # The hash of Teschner et al. 2003 (the paper's "hash table").
@@ -199,15 +199,13 @@ class BaselinePipeline:
         self.cohesion(s_global)
 
     def capped_rho(self):
-        """Eq. 1's rho into ``self.rho``: ``rho_cohesion`` capped at ``rho_max`` masses.
+        """Eq. 1's rho into ``self.rho``, capped as ``HairSimulator`` does (``capped_rho``).
 
-        As ``HairSimulator`` does; without the cap the dense scenes parted from the real step
-        by centimetres after one step.
+        Without the cap the dense scenes parted from the real step by centimetres after one
+        step.
         """
-        st = self.sim.state
-        np.multiply(st.mass, self.params['cohesion.rho_max'], out=self.rho)
-        np.minimum(self.rho_cohesion, self.rho, out=self.rho)
-        return self.rho
+        return capped_rho(self.rho_cohesion, self.sim.state.mass,
+                          self.params['cohesion.rho_max'], self.rho)
 
     def _saturation(self, dt):
         """Water exchange across touching strands, then the saturation pass."""

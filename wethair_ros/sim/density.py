@@ -104,6 +104,17 @@ def density_reference(x, mass, strand, h):
     return w.sum(axis=1), (w * other).sum(axis=1)
 
 
+def capped_rho(rho_cohesion, mass, rho_max, out):
+    """Eq. 1's ``rho`` into ``out``: ``rho_cohesion`` capped at ``rho_max`` masses.
+
+    ``rho`` grows as hair gathers, and uncapped that feedback lets a dense clump pull ever
+    harder until it blows up (1,000 strands: 90x the mass).
+    """
+    np.multiply(mass, rho_max, out=out)
+    np.minimum(rho_cohesion, out, out=out)
+    return out
+
+
 def isolated_kernel_sum(rest, strand_offset, strand_count, h):
     """Eq. 3 of each lone strand at rest, per unit mass.
 

@@ -17,7 +17,7 @@ import numpy as np
 from . import dftl
 from .adaptive import AdaptiveSampler
 from .cohesion import CohesionPass, StrandSeparation, WaterExchange
-from .density import DensityPass
+from .density import capped_rho, DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
 from .saturation import SaturationPass, WetnessRates
@@ -151,11 +151,8 @@ class HairSimulator:
         """Eq. 1 into ``state.force``; nothing to do (and zero force) while all hair is dry."""
         st = self.state
         if self.params['cohesion.enabled'] and st.saturation.max() > 0.0:
-            # rho of eq. 1, capped: it grows as hair gathers, and uncapped that feedback lets a
-            # dense clump pull ever harder until it blows up (1,000 strands: 90x the mass).
-            np.multiply(st.mass, self.params['cohesion.rho_max'], out=self._rho)
-            np.minimum(self.density_pass.rho_cohesion, self._rho, out=self._rho)
-            self.cohesion.run(st, self._rho)
+            self.cohesion.run(st, capped_rho(self.density_pass.rho_cohesion, st.mass,
+                                             self.params['cohesion.rho_max'], self._rho))
         else:
             st.force[:] = 0.0
 
