@@ -38,7 +38,7 @@
     # up axis of groom.file (y: converted to REP-103 Z up) one of z | y (read-only)
     groom.file_up_axis: "z"
     # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
-    groom.strands: 300
+    groom.strands: 200
     # guide particles per strand (root included) range 3 .. 256 (read-only)
     groom.particles_per_strand: 32
     # strand length [m] range 0.005 .. 5 (read-only)

@@ -9,10 +9,11 @@ node's default blueprint and ``/work/shared/tools/rerun-screenshot`` renders its
     docs/rerun_wet.png       wetness 1, adaptive sampling on
     docs/rerun_dry_wet.png   the two side by side
 
-Run: ``.venv/bin/python scripts/screenshots.py [--strands 600] [--seconds 3] [--keep DIR]``
-(a few minutes at 600 x 32 on two cores; the recordings go to a temporary directory unless
-``--keep`` names one). ``--measure-size`` instead measures the size per minute of a default
-node recording (1000 x 32, rerun.decimation 3, rerun.max_strands 300: 20 frames/s).
+Run: ``.venv/bin/python scripts/screenshots.py [--strands N] [--seconds 3] [--keep DIR]``
+(the node's default scene unless told otherwise; a minute or two on two cores; the
+recordings go to a temporary directory unless ``--keep`` names one). ``--measure-size``
+instead measures the size per minute of a node recording (1000 x 32, rerun.decimation 3,
+rerun.max_strands 300: 20 frames/s).
 """
 
 import argparse
@@ -172,11 +173,14 @@ def parse_override(item):
 def main():
     """Simulate, record and render both scenes, then combine the screenshots."""
     parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--strands', type=int, default=600)
-    parser.add_argument('--particles', type=int, default=32)
+    defaults = parameters.defaults()
+    parser.add_argument('--strands', type=int, default=defaults['groom.strands'],
+                        help='guide strands (default: the node default)')
+    parser.add_argument('--particles', type=int,
+                        default=defaults['groom.particles_per_strand'])
     parser.add_argument('--seconds', type=float, default=3.0)
-    parser.add_argument('--max-strands', type=int, default=300,
-                        help='rerun.max_strands of the recordings (the node default: 300)')
+    parser.add_argument('--max-strands', type=int, default=defaults['rerun.max_strands'],
+                        help='rerun.max_strands of the recordings (default: the node default)')
     parser.add_argument('--size', default='1600x900', help='viewer window, WIDTHxHEIGHT')
     parser.add_argument('--keep', help='keep the recordings (and simulated frames) here')
     parser.add_argument('--reuse', action='store_true',

@@ -1,6 +1,6 @@
 """``make demo``: the node and the pose player as two processes, for a fixed time.
 
-Runs ``wethair_node`` (default parameters: 300 strands x 32 particles at 30 Hz) and
+Runs ``wethair_node`` (default parameters: 200 strands x 32 particles at 30 Hz) and
 ``wethair_pose_player`` (a head shake, and a wetness cycle dry -> wet -> drying) for
 ``--seconds`` (20 by default), writes the Rerun recording ``wethair.rrd``, stops both with
 SIGINT, prints a summary and how to open the recording. Exits 0 when both processes did.

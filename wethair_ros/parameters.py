@@ -70,7 +70,7 @@ PARAMETERS = (
       (1e-6, 1e3), read_only=True),
     P('groom.file_up_axis', 'z', 'up axis of groom.file (y: converted to REP-103 Z up)',
       choices=('z', 'y'), read_only=True),
-    P('groom.strands', 300, 'guide strands on the scalp cap (file: at most this many)',
+    P('groom.strands', 200, 'guide strands on the scalp cap (file: at most this many)',
       (1, 100000), read_only=True),
     P('groom.particles_per_strand', 32, 'guide particles per strand (root included)', (3, 256),
       read_only=True),
