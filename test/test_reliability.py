@@ -17,7 +17,7 @@ import warnings
 import numpy as np
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -75,6 +75,7 @@ class Diagnostics:
     def __init__(self, probe):
         self.values = {}
         self.history = []
+        self.level, self.message = None, None
         probe.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, 10)
 
     def _on(self, msg):
@@ -82,6 +83,7 @@ class Diagnostics:
             if 'wet hair' in status.name:
                 values = diagnostic_values(status)
                 self.values = values
+                self.level, self.message = status.level, status.message
                 self.history.append(values)
 
     def __getitem__(self, key):
@@ -308,6 +310,29 @@ def test_run_time_parameter_changes_are_refused_with_the_reason(node, probe):
     assert not read_only.successful and 'read-only' in read_only.reason.lower()
     assert set_param(probe, 'substeps', 3, ParameterType.PARAMETER_INTEGER).successful
     assert set_param(probe, 'substeps', 2, ParameterType.PARAMETER_INTEGER).successful
+
+
+def test_a_rate_the_machine_cannot_hold_is_reported_and_warned_about(node, probe):
+    diag = Diagnostics(probe)
+    start = len(node.output())
+    first = diag.fresh(probe)
+    assert diag.level == DiagnosticStatus.OK and diag.message == 'running'
+    assert first['steps_per_second'] >= 0.95 * SMALL['rate_hz']
+    # 1 kHz: a 1 ms budget for step, messages and DDS, which a Python node does not make.
+    assert set_param(probe, 'rate_hz', 1000.0, ParameterType.PARAMETER_DOUBLE).successful
+    try:
+        diag.fresh(probe)                      # the period in which the rate changed
+        slow = diag.fresh(probe)
+        assert diag.level == DiagnosticStatus.WARN and diag.message == 'slower than real time'
+        assert slow['rate_hz'] == 1000.0 and slow['steps_per_second'] < 950.0
+        assert probe.spin_until(lambda: any(
+            'below rate_hz 1000' in line for line in new_lines(node, start)), timeout=10.0)
+    finally:
+        assert set_param(probe, 'rate_hz', SMALL['rate_hz'],
+                         ParameterType.PARAMETER_DOUBLE).successful
+    diag.fresh(probe)
+    diag.fresh(probe)
+    assert diag.level == DiagnosticStatus.OK, diag.message
 
 
 def test_a_rerun_sink_that_cannot_open_is_one_error_and_publishing_goes_on(node, probe):

@@ -43,6 +43,7 @@ from wethair_ros.sim.simulator import compile_kernels, HairSimulator
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
+RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
 NODE_LEVEL = ('rate_hz', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.')
 
 
@@ -103,6 +104,7 @@ class WetHairNode(Node):
                                              self._publish_diagnostics, clock=self._wall)
         self._previous_markers = None
         self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
+        self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self.total_step_ms = 0.0
         self.first_publish_time = None
         self.start_time = time.monotonic()
@@ -370,14 +372,22 @@ class WetHairNode(Node):
         rate = w['steps'] / elapsed
         mean_ms = w['step_ms'] / w['steps'] if w['steps'] else 0.0
         self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
+        self._windows += 1
         received, self._received = self._received, {'poses': 0, 'wetness': 0}
         pose_age, self._max_pose_age = self._max_pose_age, 0.0
         stats = self.sim.stats()
-        period_ms = 1e3 / self.config['rate_hz']
+        rate_hz = self.config['rate_hz']
+        period_ms = 1e3 / rate_hz
         status = DiagnosticStatus(name=f'{self.get_name()}: wet hair simulation',
                                   hardware_id=self.get_fully_qualified_name())
-        if mean_ms > period_ms:
+        # A step longer than the period, or (after the start-up period) too few steps: the
+        # machine is too slow or too busy for this scene at this rate.
+        behind = self._windows > 1 and rate < (1.0 - RATE_TOLERANCE) * rate_hz
+        if mean_ms > period_ms or behind:
             status.level, status.message = DiagnosticStatus.WARN, 'slower than real time'
+            self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '
+                       f'{mean_ms:.1f} ms of its {period_ms:.1f}): fewer groom.strands or '
+                       'substeps, a lower rate_hz, or more free cores would hold it')
         elif self.sim.strand_resets or self.unpublished_non_finite:
             status.level, status.message = DiagnosticStatus.WARN, 'strands were reset'
         else:
