@@ -315,24 +315,23 @@ def test_run_time_parameter_changes_are_refused_with_the_reason(node, probe):
 def test_a_rate_the_machine_cannot_hold_is_reported_and_warned_about(node, probe):
     diag = Diagnostics(probe)
     start = len(node.output())
-    first = diag.fresh(probe)
-    assert diag.level == DiagnosticStatus.OK and diag.message == 'running'
-    assert first['steps_per_second'] >= 0.95 * SMALL['rate_hz']
-    # 1 kHz: a 1 ms budget for step, messages and DDS, which a Python node does not make.
+    # 60 x 12 at 60 Hz holds its rate (a moment's hiccup of a shared machine may not).
+    assert probe.spin_until(lambda: diag.level == DiagnosticStatus.OK, timeout=10.0)
+    assert diag.message == 'running' and diag['steps_per_second'] >= 0.95 * SMALL['rate_hz']
+    # 1 kHz: 1 ms for a step, its messages and the executor (this machine makes some 220).
     assert set_param(probe, 'rate_hz', 1000.0, ParameterType.PARAMETER_DOUBLE).successful
     try:
         diag.fresh(probe)                      # the period in which the rate changed
         slow = diag.fresh(probe)
         assert diag.level == DiagnosticStatus.WARN and diag.message == 'slower than real time'
-        assert slow['rate_hz'] == 1000.0 and slow['steps_per_second'] < 950.0
+        assert slow['rate_hz'] == 1000.0 and slow['steps_per_second'] < 950.0, slow
         assert probe.spin_until(lambda: any(
             'below rate_hz 1000' in line for line in new_lines(node, start)), timeout=10.0)
     finally:
         assert set_param(probe, 'rate_hz', SMALL['rate_hz'],
                          ParameterType.PARAMETER_DOUBLE).successful
-    diag.fresh(probe)
-    diag.fresh(probe)
-    assert diag.level == DiagnosticStatus.OK, diag.message
+    diag.fresh(probe)                          # the period in which it changed back
+    assert probe.spin_until(lambda: diag.level == DiagnosticStatus.OK, timeout=10.0)
 
 
 def test_a_rerun_sink_that_cannot_open_is_one_error_and_publishing_goes_on(node, probe):
@@ -471,6 +470,12 @@ def test_poisoned_particles_reset_their_strand_and_nothing_non_finite_is_publish
         capfd.readouterr()
         node._tick()
         assert '4 strand(s) reset to the rest pose' in capfd.readouterr().err
+        statuses = []
+        node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+        node._publish_diagnostics()
+        assert statuses[-1].level == DiagnosticStatus.WARN
+        assert statuses[-1].message == 'strands were reset'
+        assert diagnostic_values(statuses[-1])['strand_resets'] == 4
         # The strands with bad particles are back at their rest shape (one step of sag); the
         # one with bad water has the wetness profile back (S = 0.8 * arc).
         assert node.sim.strand_resets == 4 and node.unpublished_non_finite == 0
@@ -484,6 +489,9 @@ def test_poisoned_particles_reset_their_strand_and_nothing_non_finite_is_publish
         assert spin_node(node, listener, until=lambda: len(listener.clouds) >= received + 5)
         assert node.sim.strand_resets == 4 and node.unpublished_non_finite == 0
         assert all(cloud_is_finite(pts) for pts in listener.clouds)
+        node._publish_diagnostics()                 # a period without resets: not sticky
+        assert statuses[-1].message != 'strands were reset'
+        assert diagnostic_values(statuses[-1])['strand_resets'] == 4
     finally:
         listener.node.destroy_node()
         node.destroy_node()

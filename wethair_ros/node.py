@@ -105,6 +105,7 @@ class WetHairNode(Node):
         self._previous_markers = None
         self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
+        self._faults_reported = 0     # strand resets + unpublished steps at the last status
         self.total_step_ms = 0.0
         self.first_publish_time = None
         self.start_time = time.monotonic()
@@ -382,14 +383,17 @@ class WetHairNode(Node):
                                   hardware_id=self.get_fully_qualified_name())
         # A step longer than the period, or (after the start-up period) too few steps: the
         # machine is too slow or too busy for this scene at this rate.
-        behind = self._windows > 1 and rate < (1.0 - RATE_TOLERANCE) * rate_hz
-        if mean_ms > period_ms or behind:
-            status.level, status.message = DiagnosticStatus.WARN, 'slower than real time'
+        slow = mean_ms > period_ms or (
+            self._windows > 1 and rate < (1.0 - RATE_TOLERANCE) * rate_hz)
+        if slow:
             self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '
                        f'{mean_ms:.1f} ms of its {period_ms:.1f}): fewer groom.strands or '
                        'substeps, a lower rate_hz, or more free cores would hold it')
-        elif self.sim.strand_resets or self.unpublished_non_finite:
+        if self.sim.strand_resets + self.unpublished_non_finite > self._faults_reported:
+            # Faults in this period only (the counters below keep the totals); before slowness.
             status.level, status.message = DiagnosticStatus.WARN, 'strands were reset'
+        elif slow:
+            status.level, status.message = DiagnosticStatus.WARN, 'slower than real time'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': self.config['rate_hz'],
@@ -403,6 +407,7 @@ class WetHairNode(Node):
                   'wetness_per_second': received['wetness'] / elapsed,
                   'pose_age_ms': 1e3 * pose_age}
         values.update({f'stage_ms.{k}': v for k, v in stats['stage_ms'].items()})
+        self._faults_reported = self.sim.strand_resets + self.unpublished_non_finite
         values.update({f'rejected.{k}': v for k, v in self.rejected.items()})
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
