@@ -8,6 +8,8 @@
     rate_hz: 30.0
     # DFTL substeps per simulation step range 1 .. 32
     substeps: 2
+    # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
+    threads: 0
     # frame of every published message and of the head pose
     frame_id: "world"
 

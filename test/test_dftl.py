@@ -108,6 +108,30 @@ def test_same_config_same_result(small_scalp):
         {**small_scalp, 'groom.seed': 3}).state.rest_local)
 
 
+def test_kernel_threads_change_the_speed_not_the_result(small_scalp):
+    """``threads`` 1 and all (2 here) give the same wet, shaking state to the last bit.
+
+    Every parallel pass splits its work into slices fixed at import, not per thread, so the
+    order of every sum is the same. The caller's own thread count is left as it was.
+    """
+    numba = pytest.importorskip('numba')
+    caller = numba.get_num_threads()
+    runs = []
+    for threads in (1, 0):
+        sim = HairSimulator({**small_scalp, 'threads': threads, 'wetness.initial': 1.0})
+        assert sim.threads == (1 if threads else numba.config.NUMBA_NUM_THREADS)
+        for k in range(60):
+            sim.set_head_pose(*vigorous_pose((k + 1) * DT))
+            sim.step(DT)
+            assert numba.get_num_threads() == caller
+        runs.append((sim.state.x.copy(), sim.state.saturation.copy(), sim.output.positions))
+    for one, every in zip(*runs):
+        np.testing.assert_array_equal(one, every)
+    assert runs[0][0].std() > 0.01 and (runs[0][1] > 0.1).any()    # it moved, and it is wet
+    assert HairSimulator({**small_scalp, 'threads': 1000}).threads == \
+        numba.config.NUMBA_NUM_THREADS
+
+
 def kernel_inputs(seed=1, strands=40, m=12):
     """A random but valid state: strands near an ellipsoid head, some particles inside it."""
     rng = np.random.default_rng(seed)

@@ -14,6 +14,7 @@ import sys
 import time
 import warnings
 
+import numba
 import numpy as np
 import pytest
 import rclpy
@@ -378,6 +379,25 @@ def test_warnings_are_throttled_per_kind_and_say_how_many_were_hidden(context, c
         time.sleep(0.06)
         node._on_pose(pose_msg((float('nan'), 0, 0)))
         assert '(499 more since the last such warning)' in capfd.readouterr().err
+    finally:
+        node.destroy_node()
+
+
+def test_more_threads_than_numba_has_are_capped_with_a_warning(context, capfd):
+    available = numba.config.NUMBA_NUM_THREADS
+    node = make_node(context, threads=available + 3)
+    try:
+        err = capfd.readouterr().err
+        assert f'on {available} kernel thread(s)' in err
+        assert f'threads = {available + 3}, but the kernels have {available}' in err
+        statuses = []
+        node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+        node._publish_diagnostics()
+        assert diagnostic_values(statuses[-1])['threads'] == available
+        node._apply_parameters([Parameter('threads', value=1)])     # live: one thread
+        node._tick()
+        node._publish_diagnostics()
+        assert diagnostic_values(statuses[-1])['threads'] == 1
     finally:
         node.destroy_node()
 

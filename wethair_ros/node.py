@@ -113,7 +113,8 @@ class WetHairNode(Node):
             f"simulating {self.sim.state.n_strands} strands x "
             f"{self.config['groom.particles_per_strand']} particles at "
             f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
-            f"'{self.config['frame_id']}'")
+            f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
+        self._check_threads()
 
     # --- set-up -------------------------------------------------------------------------------
     def _declare_parameters(self):
@@ -181,6 +182,12 @@ class WetHairNode(Node):
             self.destroy_timer(self._step_timer)
         self._step_timer = self.create_timer(1.0 / self.config['rate_hz'], self._tick,
                                              clock=self._wall)
+
+    def _check_threads(self):
+        requested = self.config['threads']
+        if requested > self.sim.threads:
+            self._warn('threads', f'threads = {requested}, but the kernels have '
+                       f'{self.sim.threads} (one per core numba found): using {self.sim.threads}')
 
     # --- inputs -------------------------------------------------------------------------------
     def _warn(self, kind, text):
@@ -299,6 +306,8 @@ class WetHairNode(Node):
             self.sim.update_params(sim_changes)
         if 'rate_hz' in changes:
             self._start_step_timer()
+        if 'threads' in changes:
+            self._check_threads()
         if 'rerun.decimation' in changes:
             self.rerun.decimation = self.config['rerun.decimation']
         if 'rerun.max_strands' in changes:
@@ -397,6 +406,7 @@ class WetHairNode(Node):
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': self.config['rate_hz'],
+                  'threads': self.sim.threads,
                   'particles': stats['particles'], 'guides': stats['guides'],
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
                   'saturation_mean': stats['saturation_mean'], 'drips': stats['drips'],

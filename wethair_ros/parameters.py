@@ -50,6 +50,8 @@ PARAMETERS = (
     # --- node loop -------------------------------------------------------------------------
     P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
     P('substeps', 2, 'DFTL substeps per simulation step', (1, 32)),
+    P('threads', 0, 'threads of the simulation kernels (0 = all numba has, one per core); fewer '
+      'leave cores to the rest of the robot', (0, 1024)),
     P('frame_id', 'world', 'frame of every published message and of the head pose'),
     P('points.decimation', 1, 'publish hair/points every n-th step (0 = never)', (0, 1000)),
     P('markers.decimation', 2, 'publish hair/markers every n-th step (0 = never)', (0, 1000)),

@@ -10,8 +10,10 @@ One step, in the paper's order (each pass lives in the module named after its co
 Data flows one way: inputs (head pose, wetness target, parameters) -> state -> output.
 """
 
+import contextlib
 import time
 
+import numba
 import numpy as np
 
 from . import dftl
@@ -26,6 +28,12 @@ from .. import parameters
 
 MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
 STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
+
+
+def kernel_threads(requested):
+    """Threads for the kernels: ``requested``, 0 meaning all, at most what numba has."""
+    available = numba.config.NUMBA_NUM_THREADS
+    return available if requested <= 0 else min(int(requested), available)
 
 
 class HairSimulator:
@@ -97,6 +105,7 @@ class HairSimulator:
         self._rates = rates._replace(
             gravity_flow=rates.gravity_flow * p['dynamics.gravity'] / 9.81)
         self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
+        self.threads = kernel_threads(p['threads'])
         self._collide = bool(self.groom.collide_with_head)
         if self.density_pass.h != p['density.alpha'] * st.d0:
             self.density_pass.set_support(st, p['density.alpha'] * st.d0)
@@ -107,6 +116,10 @@ class HairSimulator:
     # --- the step -----------------------------------------------------------------------------
     def reset(self):
         """All strands back to the rest pose at the head's current target pose, at rest."""
+        with self._threads():
+            self._reset()
+
+    def _reset(self):
         self.head.jump_to_target()
         st = self.state
         st.x[:] = self.head.to_world(st.rest_local)
@@ -124,6 +137,20 @@ class HairSimulator:
         """Advance by ``dt`` seconds, moving the head from its pose to the target pose."""
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f'dt must be positive and finite, got {dt}')
+        with self._threads():
+            self._step(dt)
+
+    @contextlib.contextmanager
+    def _threads(self):
+        """The kernels run on ``self.threads`` threads; the caller's setting comes back after."""
+        caller = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            yield
+        finally:
+            numba.set_num_threads(caller)
+
+    def _step(self, dt):
         t_start = time.perf_counter()
         st = self.state
         self._guard()   # state written from outside since the last step never reaches a pass
