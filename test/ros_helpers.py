@@ -15,11 +15,6 @@ from wethair_ros.processes import child_env, stop_process
 REPO = pathlib.Path(__file__).resolve().parent.parent
 
 
-def ros_env(domain_id):
-    """Environment of a node process isolated on ``domain_id`` and on this host."""
-    return child_env(domain_id)
-
-
 def ros_args(params):
     """``-p name:=value`` arguments for a dict of parameters."""
     args = []
@@ -41,7 +36,7 @@ class NodeProcess:
                *extra_args]
         if namespace:
             cmd += ['-r', f'__ns:={namespace}']
-        self.proc = subprocess.Popen(cmd, env=ros_env(domain_id), stdout=self.log,
+        self.proc = subprocess.Popen(cmd, env=child_env(domain_id), stdout=self.log,
                                      stderr=subprocess.STDOUT, cwd=str(REPO))
 
     def output(self):

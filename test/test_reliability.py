@@ -29,11 +29,12 @@ from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32
 
-from ros_helpers import NodeProcess, Probe, REPO, ros_env
+from ros_helpers import NodeProcess, Probe, REPO
 from wethair_ros import node as node_module, parameters
 from wethair_ros.interface import diagnostic_values
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.node import WetHairNode
+from wethair_ros.processes import child_env
 from wethair_ros.sim.hairfile import write_hair
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
@@ -355,6 +356,13 @@ def context():
     rclpy.shutdown(context=ctx)
 
 
+def capture_statuses(node):
+    """The list that ``node``'s /diagnostics statuses go to from now on (not to DDS)."""
+    statuses = []
+    node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+    return statuses
+
+
 def make_node(context, **params):
     values = {**SMALL, **params}
     return WetHairNode(context=context,
@@ -390,8 +398,7 @@ def test_more_threads_than_numba_has_are_capped_with_a_warning(context, capfd):
         err = capfd.readouterr().err
         assert f'on {available} kernel thread(s)' in err
         assert f'threads = {available + 3}, but the kernels have {available}' in err
-        statuses = []
-        node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+        statuses = capture_statuses(node)
         node._publish_diagnostics()
         assert diagnostic_values(statuses[-1])['threads'] == available
         node._apply_parameters([Parameter('threads', value=1)])     # live: one thread
@@ -490,8 +497,7 @@ def test_poisoned_particles_reset_their_strand_and_nothing_non_finite_is_publish
         capfd.readouterr()
         node._tick()
         assert '4 strand(s) reset to the rest pose' in capfd.readouterr().err
-        statuses = []
-        node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+        statuses = capture_statuses(node)
         node._publish_diagnostics()
         assert statuses[-1].level == DiagnosticStatus.WARN
         assert statuses[-1].message == 'strands were reset'
@@ -644,7 +650,7 @@ def test_the_executable_exits_2_on_a_bad_file_and_starts_on_a_good_one(hair_dir)
         with log.open('w') as out:
             procs[case] = (subprocess.Popen(
                 [sys.executable, '-m', 'wethair_ros.node', '--ros-args', '--params-file',
-                 str(config)], env=ros_env(STARTUP_DOMAIN), cwd=str(REPO), stdout=out,
+                 str(config)], env=child_env(STARTUP_DOMAIN), cwd=str(REPO), stdout=out,
                 stderr=subprocess.STDOUT), log)
     good, good_log = procs.pop('good_hair_file')
     try:
@@ -710,7 +716,7 @@ def signal_run(directory, name, moment, delay):
     rrd, log = directory / 'run.rrd', directory / 'node.log'
     params = {'groom.strands': 100, 'groom.particles_per_strand': 16, 'rerun.mode': 'file',
               'rerun.path': str(rrd), 'rerun.decimation': 1}
-    env = ros_env(SIGNAL_DOMAIN)
+    env = child_env(SIGNAL_DOMAIN)
     if moment == 'compiling':           # the kernels really compile (tens of seconds)
         env['NUMBA_CACHE_DIR'] = str(directory / 'numba')
     cmd = [sys.executable, '-m', 'wethair_ros.node', '--ros-args']

@@ -13,8 +13,9 @@ import time
 import pytest
 from sensor_msgs.msg import PointCloud2
 
-from ros_helpers import Probe, REPO, ros_env
+from ros_helpers import Probe, REPO
 from wethair_ros import parameters
+from wethair_ros.processes import child_env
 
 pytestmark = pytest.mark.ros
 DOMAIN = 72
@@ -61,7 +62,7 @@ def test_colcon_build_is_an_ament_package(workspace):
 
 def test_installed_node_runs_publishes_and_stops_cleanly(workspace, tmp_path):
     prefix, share, env = package_paths(workspace)
-    env.update(ros_env(DOMAIN))
+    env.update(child_env(DOMAIN))
     # What `source install/setup.bash` does for Python: the installed copy, not the checkout.
     site = next((workspace / 'install' / 'wethair_ros' / 'lib').glob('python3*/site-packages'))
     env['PYTHONPATH'] = str(site)

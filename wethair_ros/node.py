@@ -398,14 +398,16 @@ class WetHairNode(Node):
             self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '
                        f'{mean_ms:.1f} ms of its {period_ms:.1f}): fewer groom.strands or '
                        'substeps, a lower rate_hz, or more free cores would hold it')
-        if self.sim.strand_resets + self.unpublished_non_finite > self._faults_reported:
+        faults = self.sim.strand_resets + self.unpublished_non_finite
+        if faults > self._faults_reported:
             # Faults in this period only (the counters below keep the totals); before slowness.
             status.level, status.message = DiagnosticStatus.WARN, 'strands were reset'
         elif slow:
             status.level, status.message = DiagnosticStatus.WARN, 'slower than real time'
         else:
             status.level, status.message = DiagnosticStatus.OK, 'running'
-        values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': self.config['rate_hz'],
+        self._faults_reported = faults
+        values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': rate_hz,
                   'threads': self.sim.threads,
                   'particles': stats['particles'], 'guides': stats['guides'],
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
@@ -417,7 +419,6 @@ class WetHairNode(Node):
                   'wetness_per_second': received['wetness'] / elapsed,
                   'pose_age_ms': 1e3 * pose_age}
         values.update({f'stage_ms.{k}': v for k, v in stats['stage_ms'].items()})
-        self._faults_reported = self.sim.strand_resets + self.unpublished_non_finite
         values.update({f'rejected.{k}': v for k, v in self.rejected.items()})
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
         msg = DiagnosticArray(status=[status])
