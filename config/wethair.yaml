@@ -71,6 +71,8 @@
     dynamics.s_damp: 0.9
     # velocity damping rate (dry) [1/s] range 0 .. 100
     dynamics.damping: 1.0
+    # rate at which a particle's velocity relative to its leader decays (damps bends, not the swing) [1/s] range 0 .. 10000
+    dynamics.internal_friction: 30.0
     # bending stiffness toward the rest shape at the root (fraction per 1/60 s) range 0 .. 1
     dynamics.stiffness_root: 0.6
     # bending stiffness at the tip range 0 .. 1
@@ -88,7 +90,7 @@
     # adhesion coefficient delta (eq. 1) range 0 .. 10
     cohesion.delta: 0.08
     # U_atten: scale of cohesion for hair in water (eq. 1) range 0 .. 1e+06
-    cohesion.u_atten: 0.3
+    cohesion.u_atten: 0.6
     # reading of the kernel C(r) of eq. 2 one of shifted | remapped | literal
     cohesion.kernel: "shifted"
     # kernel radius h of eq. 2 [m] range 0.0001 .. 1
@@ -97,6 +99,8 @@
     cohesion.rho_max: 2.0
     # S_mean of eq. 1: pair mean or global mean saturation one of pair | global
     cohesion.s_mean: "pair"
+    # liquid-bridge drag: rate at which the relative motion of wet neighbouring strands decays [1/s] range 0 .. 10000
+    cohesion.drag: 20.0
 
     # keep particles of different strands at least R apart
     collision.strands: true

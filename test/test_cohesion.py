@@ -119,7 +119,7 @@ def cohesion_of(st, reading='shifted', s_mean='pair', u_atten=U_ATTEN, delta=0.0
     dp = DensityPass(st, 4 * st.d0)
     dp.run(st)
     cp = CohesionPass(st, H, reading, delta, u_atten, s_mean)
-    cp.run(st, dp.rho_cohesion)
+    cp.forces(st, dp.rho_cohesion)
     return st.force.copy(), dp
 
 
@@ -373,7 +373,7 @@ def test_scalp_forces_cancel_and_separation_converges():
     dp = DensityPass(st, 4 * st.d0)
     dp.run(st)
     cp = CohesionPass(st)
-    cp.run(st, dp.rho_cohesion)
+    cp.forces(st, dp.rho_cohesion)
     assert np.abs(st.force.sum(axis=0)).max() < 1e-12 * np.abs(st.force).sum()
     accel = np.linalg.norm(st.force / st.mass[:, None], axis=1)
     assert 0.5 < np.median(accel[st.saturation > 0.5]) < 20.0
@@ -396,7 +396,7 @@ def benchmark(repeats=60):
 
     jobs = {'grid build (density grid)': lambda: dp.grid.build(st.x, st.n),
             'density (incl. build)': lambda: dp.run(st),
-            'cohesion (incl. build)': lambda: cp.run(st, dp.rho_cohesion),
+            'cohesion (incl. build)': lambda: cp.forces(st, dp.rho_cohesion),
             'separation, 4 iterations': separation,
             'water exchange': lambda: ex.run(st, 1 / 60, 0.05)}
     for name, job in jobs.items():

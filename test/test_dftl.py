@@ -160,10 +160,13 @@ def test_kernels_match_numpy_reference(collide):
     dt = 1.0 / 240.0
     p = np.empty_like(x)
     v_nb = v.copy()
-    dftl.predict(x, v_nb, p, force, mass, st.rest_local, stiff, damp, st.strand_offset,
-                 st.strand_count, rot, trans, dt, 9.81)
+    keep, bend = np.empty(st.n), np.empty(st.n)
+    dftl.substep_factors(stiff, damp, dt, keep, bend)
+    dftl.predict(x, v_nb, p, force, mass, st.rest_local, bend, keep,
+                 dftl.internal_friction(30.0, dt), st.strand_offset, st.strand_count, rot,
+                 trans, dt, 9.81)
     p_ref, v_ref = dftl.predict_reference(x, v, force, mass, st.rest_local, stiff, damp, m,
-                                          rot, trans, dt, 9.81)
+                                          rot, trans, dt, 9.81, 30.0)
     np.testing.assert_allclose(p, p_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v_nb, v_ref, rtol=0, atol=1e-9)
 

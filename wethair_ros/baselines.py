@@ -82,6 +82,7 @@ class Constants:
         self.code = KERNELS[self.reading]
         self.h_cohesion = p['cohesion.h']
         self.s_mean = p['cohesion.s_mean']
+        self.drag = p['cohesion.drag']
         self.big_r = 2.0 * float(st.radius.max())                # the largest R = r_a + r_b
         self.support = sim.cohesion.support                      # where C(r) ends
         self.iterations = sim.separation.iterations
@@ -119,7 +120,7 @@ class BaselinePipeline:
     """One simulation step in the simulator's order; subclasses supply the passes.
 
     Subclasses define ``prepare`` (the neighbour structure on the current positions, without
-    new densities), ``neighbours``, ``density``, ``cohesion(s_global)``, ``exchange(dt,
+    new densities), ``neighbours``, ``density``, ``attract(p, h, s_global)``, ``exchange(dt,
     rate)``, ``saturation(dt)``, ``substep(poses, h, separate)``, ``guard`` (returns the number
     of strands reset) and ``refine``.
     """
@@ -134,6 +135,9 @@ class BaselinePipeline:
         self.rho = np.empty(n)         # eq. 1's rho: rho_cohesion capped, as the simulator does
         self._stiffness = np.empty(n)
         self._damping = np.empty(n)
+        self._keep = np.empty(n)
+        self._bend = np.empty(n)
+        self.s_global = None         # eq. 1's S_mean of this step (None: no cohesion)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
         self.step_ms = 0.0
 
@@ -173,6 +177,7 @@ class BaselinePipeline:
         self._timed('cohesion', self._cohesion)
         self._timed('saturation', self._saturation, dt)
         self._timed('dftl', self.dynamics, dt)
+        self.stage_ms['dftl'] -= self.stage_ms['cohesion']   # timed inside the substeps
         self.guard()
         self._timed('neighbours', self.neighbours)
         self._timed('density', self.density)
@@ -187,16 +192,24 @@ class BaselinePipeline:
         self.stage_ms[stage] = (time.perf_counter() - t0) * 1e3
 
     def _cohesion(self):
-        """Eq. 1 into ``state.force`` when it can be non-zero (as ``HairSimulator``)."""
+        """Eq. 1's rho and S_mean for the substeps, when it can be non-zero (as the simulator)."""
         st, c = self.sim.state, self.constants
-        st.force[:] = 0.0
+        self.s_global = None
         if not (self.params['cohesion.enabled'] and st.saturation.max() > 0.0):
             return
         s_global = float(st.saturation.mean()) if c.s_mean == 'global' else -1.0
         if s_global == 0.0 or c.strength == 0.0:
             return
         self.capped_rho()
-        self.cohesion(s_global)
+        self.s_global = s_global
+
+    def _attract(self, p, h):
+        """Eq. 1's implicit step on the predicted positions ``p``, timed as ``cohesion``."""
+        if self.s_global is None:
+            return
+        t0 = time.perf_counter()
+        self.attract(p, h, self.s_global)
+        self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
 
     def capped_rho(self):
         """Eq. 1's rho into ``self.rho``, capped as ``HairSimulator`` does (``capped_rho``).
@@ -221,6 +234,9 @@ class BaselinePipeline:
         np.multiply(sim._stiffness_profile, sim.water.stiffness_scale, out=self._stiffness)
         np.minimum(self._stiffness, 0.999, out=self._stiffness)
         np.multiply(sim.water.damping_scale, p['dynamics.damping'], out=self._damping)
+        dftl.substep_factors(self._stiffness, self._damping, dt / substeps, self._keep,
+                             self._bend)
+        self.stage_ms['cohesion'] = 0.0
         for poses in sim.head.substep_poses(substeps):
             self.substep(poses, dt / substeps, bool(p['collision.strands']))
 
@@ -347,21 +363,49 @@ class NumpyPipeline(BaselinePipeline):
         else:
             self.pairs = (np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))
 
-    def cohesion(self, s_global):
-        """Eq. 1 on the close pairs, ``F_ji = -F_ij``, into ``state.force``."""
+    def attract(self, p, h, s_global):
+        """Eq. 1's implicit step of ``h`` on ``p`` in place, over the pairs within its support.
+
+        As ``CohesionPass.attract``: ``w_i h^2 F_i / (1 + h^2 K_i)`` with ``K_i = sum_j k_ij
+        (w_i + w_j)``, ``k_ij = |F_ij| / (r - R)``, plus the liquid-bridge drag ``sum_j c_ij
+        (u_j - u_i) / (1 + sum_j c_ij)`` on the substep's displacements ``u = p - x``.
+        """
         st, c = self.sim.state, self.constants
-        i, j = self.pairs
-        if i.size == 0:
-            return
-        d = st.x[i] - st.x[j]
-        r = np.sqrt(np.einsum('ij,ij->i', d, d))
-        s = 0.5 * (st.saturation[i] + st.saturation[j]) if s_global < 0.0 else s_global
-        kernel = cohesion_kernel(r, st.radius[i] + st.radius[j], c.h_cohesion, c.reading)
-        with np.errstate(invalid='ignore', divide='ignore'):
-            f = np.where(kernel > 0.0, -c.strength * s * self.rho[i] * self.rho[j] * kernel
-                         / r, 0.0)
-        for k in range(3):
-            st.force[:, k] = _pair_sum(f * d[:, k], i, j, st.n)
+        n = st.n
+        grid = NumpyGrid(p, c.support)
+        w = self.inverse_mass()
+        u = p - st.x
+        force = np.zeros((n, 3))
+        stiff = np.zeros(n)
+        drag = np.zeros((n, 3))
+        drag_sum = np.zeros(n)
+        for a, b in grid.candidate_pairs():
+            i, j = grid.order[a], grid.order[b]
+            keep = st.strand[i] != st.strand[j]
+            i, j = i[keep], j[keep]
+            d = p[i] - p[j]
+            r = np.sqrt(np.einsum('ij,ij->i', d, d))
+            big_r = st.radius[i] + st.radius[j]
+            s = 0.5 * (st.saturation[i] + st.saturation[j]) if s_global < 0.0 else s_global
+            kernel = cohesion_kernel(r, big_r, c.h_cohesion, c.reading)
+            magnitude = c.strength * s * self.rho[i] * self.rho[j] * kernel
+            with np.errstate(invalid='ignore', divide='ignore'):
+                f = np.where(kernel > 0.0, -magnitude / r, 0.0)
+                k = np.where(kernel > 0.0, magnitude / (r - big_r), 0.0)
+            for axis in range(3):
+                force[:, axis] += _pair_sum(f * d[:, axis], i, j, n)
+            stiff += np.bincount(i, k * w[j], n) + np.bincount(j, k * w[i], n)
+            stiff += (np.bincount(i, k, n) + np.bincount(j, k, n)) * w
+            if c.drag > 0.0:
+                cd = c.drag * h * s * np.maximum(1.0 - r * r / (c.support * c.support), 0.0)
+                for axis in range(3):
+                    rel = u[j, axis] - u[i, axis]
+                    drag[:, axis] += _pair_sum(cd * rel, i, j, n)
+                drag_sum += np.bincount(i, cd, n) + np.bincount(j, cd, n)
+        move = w * h * h / (1.0 + h * h * stiff)
+        p += force * move[:, None]
+        if c.drag > 0.0:
+            p += np.where((w > 0.0)[:, None], drag / (1.0 + drag_sum)[:, None], 0.0)
 
     def exchange(self, dt, rate):
         """Water exchange between touching pairs (capped pair rates, conservative)."""
@@ -445,7 +489,9 @@ class NumpyPipeline(BaselinePipeline):
         sim, p, st, m = self.sim, self.sim.params, self.sim.state, self.m
         pred, v = dftl.predict_reference(st.x, st.v, st.force, st.mass, st.rest_local,
                                          self._stiffness, self._damping, m, rot, trans, h,
-                                         p['dynamics.gravity'])
+                                         p['dynamics.gravity'], p['dynamics.internal_friction'])
+        st.v[:] = v
+        self._attract(pred, h)
         if separate:
             self.separate(pred)
         pred, corr, contact = dftl.follow_the_leader_reference(
@@ -550,16 +596,22 @@ def naive_density(x, mass, strand, inv_cell, mask, head, link, cell, h, density,
 
 
 @njit(cache=True, parallel=True)
-def naive_cohesion(x, saturation, rho_cohesion, strand, radius, inv_cell, mask, head, link,
-                   cell, code, strength, h, s_global, force):
-    """Eq. 1 per particle over its own 27-cell query (each particle sums its own force)."""
-    for i in prange(x.shape[0]):
-        ci0 = _naive_cell(x[i, 0], inv_cell)
-        ci1 = _naive_cell(x[i, 1], inv_cell)
-        ci2 = _naive_cell(x[i, 2], inv_cell)
+def naive_attraction(p, x, saturation, rho, w, strand, radius, inv_cell, mask, head, link,
+                     cell, code, strength, h, support, s_global, dt, drag, delta):
+    """Eq. 1's implicit step per particle over its own 27-cell query (see ``attract``)."""
+    support2 = support * support
+    for i in prange(p.shape[0]):
+        ci0 = _naive_cell(p[i, 0], inv_cell)
+        ci1 = _naive_cell(p[i, 1], inv_cell)
+        ci2 = _naive_cell(p[i, 2], inv_cell)
         f0 = 0.0
         f1 = 0.0
         f2 = 0.0
+        stiff = 0.0
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        c_sum = 0.0
         for dx in range(-1, 2):
             for dy in range(-1, 2):
                 for dz in range(-1, 2):
@@ -568,22 +620,36 @@ def naive_cohesion(x, saturation, rho_cohesion, strand, radius, inv_cell, mask, 
                     while j >= 0:
                         if (cell[j, 0] == qx and cell[j, 1] == qy and cell[j, 2] == qz
                                 and strand[j] != strand[i]):
-                            ex = x[i, 0] - x[j, 0]
-                            ey = x[i, 1] - x[j, 1]
-                            ez = x[i, 2] - x[j, 2]
-                            r = math.sqrt(ex * ex + ey * ey + ez * ez)
-                            c = kernel_c(code, r, radius[i] + radius[j], h)
+                            ex = p[i, 0] - p[j, 0]
+                            ey = p[i, 1] - p[j, 1]
+                            ez = p[i, 2] - p[j, 2]
+                            r2 = ex * ex + ey * ey + ez * ez
+                            r = math.sqrt(r2)
+                            s = (0.5 * (saturation[i] + saturation[j]) if s_global < 0.0
+                                 else s_global)
+                            big_r = radius[i] + radius[j]
+                            c = kernel_c(code, r, big_r, h)
                             if c > 0.0:
-                                s = (0.5 * (saturation[i] + saturation[j]) if s_global < 0.0
-                                     else s_global)
-                                f = -strength * s * rho_cohesion[i] * rho_cohesion[j] * c / r
-                                f0 += f * ex
-                                f1 += f * ey
-                                f2 += f * ez
+                                magnitude = strength * s * rho[i] * rho[j] * c
+                                f0 -= magnitude / r * ex
+                                f1 -= magnitude / r * ey
+                                f2 -= magnitude / r * ez
+                                stiff += magnitude / (r - big_r) * (w[i] + w[j])
+                            if r2 < support2:
+                                cd = drag * dt * s * (1.0 - r2 / support2)
+                                g0 += cd * ((p[j, 0] - x[j, 0]) - (p[i, 0] - x[i, 0]))
+                                g1 += cd * ((p[j, 1] - x[j, 1]) - (p[i, 1] - x[i, 1]))
+                                g2 += cd * ((p[j, 2] - x[j, 2]) - (p[i, 2] - x[i, 2]))
+                                c_sum += cd
                         j = link[j]
-        force[i, 0] = f0
-        force[i, 1] = f1
-        force[i, 2] = f2
+        move = w[i] * dt * dt / (1.0 + dt * dt * stiff)
+        delta[i, 0] = f0 * move
+        delta[i, 1] = f1 * move
+        delta[i, 2] = f2 * move
+        if drag > 0.0 and w[i] > 0.0:
+            delta[i, 0] += g0 / (1.0 + c_sum)
+            delta[i, 1] += g1 / (1.0 + c_sum)
+            delta[i, 2] += g2 / (1.0 + c_sum)
 
 
 @njit(cache=True, parallel=True)
@@ -750,12 +816,14 @@ class NaivePipeline(BaselinePipeline):
                       st.density_other)
         np.divide(st.density, c.kernel_sum, out=self.rho_cohesion)
 
-    def cohesion(self, s_global):
-        """Eq. 1, another 27-cell query per particle."""
+    def attract(self, p, h, s_global):
+        """Eq. 1's implicit step on ``p``: the table rebuilt on ``p``, 27-cell queries."""
         st, c = self.sim.state, self.constants
-        naive_cohesion(st.x, st.saturation, self.rho, st.strand, st.radius,
-                       *self.table.args(), c.code, c.strength, c.h_cohesion, s_global,
-                       st.force)
+        self.table_p.insert(p)
+        naive_attraction(p, st.x, st.saturation, self.rho, self.inverse_mass(), st.strand,
+                         st.radius, *self.table_p.args(), c.code, c.strength, c.h_cohesion,
+                         c.support, s_global, h, c.drag, self.delta)
+        p += self.delta
 
     def exchange(self, dt, rate):
         """Water exchange: two more 27-cell queries per particle."""
@@ -791,9 +859,10 @@ class NaivePipeline(BaselinePipeline):
         """One DFTL substep with the real kernels and the naive strand separation."""
         rot_prev, trans_prev, rot, trans = poses
         sim, p, st = self.sim, self.sim.params, self.sim.state
-        dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._stiffness,
-                     self._damping, st.strand_offset, st.strand_count, rot, trans, h,
-                     p['dynamics.gravity'])
+        dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._bend,
+                     self._keep, dftl.internal_friction(p['dynamics.internal_friction'], h),
+                     st.strand_offset, st.strand_count, rot, trans, h, p['dynamics.gravity'])
+        self._attract(st.p, h)
         if separate:
             self.separate(st.p)
         dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,

@@ -98,6 +98,8 @@ PARAMETERS = (
     P('dynamics.gravity', 9.81, 'gravity along -z of frame_id', (0.0, 100.0), unit='m/s^2'),
     P('dynamics.s_damp', 0.9, 'DFTL velocity correction s_damp', (0.0, 1.0)),
     P('dynamics.damping', 1.0, 'velocity damping rate (dry)', (0.0, 100.0), unit='1/s'),
+    P('dynamics.internal_friction', 30.0, "rate at which a particle's velocity relative to its "
+      'leader decays (damps bends, not the swing)', (0.0, 1e4), unit='1/s'),
     P('dynamics.stiffness_root', 0.6, 'bending stiffness toward the rest shape at the root '
       '(fraction per 1/60 s)', (0.0, 1.0)),
     P('dynamics.stiffness_tip', 0.02, 'bending stiffness at the tip', (0.0, 1.0)),
@@ -109,7 +111,7 @@ PARAMETERS = (
     P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
     P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
     P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
-    P('cohesion.u_atten', 0.3, 'U_atten: scale of cohesion for hair in water (eq. 1)',
+    P('cohesion.u_atten', 0.6, 'U_atten: scale of cohesion for hair in water (eq. 1)',
       (0.0, 1e6)),
     P('cohesion.kernel', 'shifted', 'reading of the kernel C(r) of eq. 2',
       choices=('shifted', 'remapped', 'literal')),
@@ -118,6 +120,8 @@ PARAMETERS = (
       '(without a cap dense clumps pull ever harder and blow up)', (1.0, 100.0)),
     P('cohesion.s_mean', 'pair', 'S_mean of eq. 1: pair mean or global mean saturation',
       choices=('pair', 'global')),
+    P('cohesion.drag', 20.0, 'liquid-bridge drag: rate at which the relative motion of wet '
+      'neighbouring strands decays', (0.0, 1e4), unit='1/s'),
     P('collision.strands', True, 'keep particles of different strands at least R apart'),
     # --- wetness (saturation transport) -----------------------------------------------------
     P('wetness.initial', 0.0, 'initial wetness target (0 dry .. 1 soaked)', (0.0, 1.0)),

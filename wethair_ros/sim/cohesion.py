@@ -87,7 +87,7 @@ Q0 = 0.5 * (1.0 - math.sqrt(1.0 - 4.0 * 2.0 ** (-7.0 / 3.0)))
 SLABS = 2                 # z slabs per cell of the cohesion grid: 17 % fewer candidates
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
-U_ATTEN = 0.3             # default U_atten (see the module docstring)
+U_ATTEN = 0.6             # default U_atten (see the module docstring)
 POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
 DELTA = 0.08              # the paper's adhesion coefficient
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
@@ -194,18 +194,22 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 
 # --- eq. 1 --------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, error_model='numpy')
-def _shifted_force(xi, yi, zi, ri, si, rhoi, strand_i, lo, hi, runs, sx, sy, sz, s_strand,
-                   s_radius, s_sat, s_rho, inv_h, norm, scale, s_global):
-    """Eq. 1 with the ``shifted`` kernel: the force on one particle from the runs.
+def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, lo, hi, runs, sx, sy, sz, s_strand,
+                  s_radius, s_sat, s_rho, s_w, inv_h, norm, scale, s_global):
+    """Eq. 1 with the ``shifted`` kernel on one particle: its force and its stiffness.
 
-    The particle's own values are passed as scalars. Branch-free so that it vectorises (every
-    candidate is evaluated, a mask selects: a NaN partner adds nothing). Not inlined at the
-    numba level: that would drop the fast-math flags and the vectorisation.
+    Returns ``(F_x, F_y, F_z, K)``: ``F = sum_j F_ij`` and ``K = sum_j k_ij (w_i + w_j)`` with
+    ``k_ij = |F_ij| / (r - R)`` the secant stiffness of the pair's pull toward contact (finite:
+    the shifted kernel grows in proportion to ``r - R``). The particle's own values are passed
+    as scalars. Branch-free so that it vectorises (every candidate is evaluated, a mask
+    selects: a NaN partner adds nothing). Not inlined at the numba level: that would drop the
+    fast-math flags and the vectorisation.
     """
     pair_mean = s_global < 0.0
     fx = 0.0
     fy = 0.0
     fz = 0.0
+    stiff = 0.0
     for t in range(runs):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             dx = xi - sx[kk]
@@ -219,22 +223,25 @@ def _shifted_force(xi, yi, zi, ri, si, rhoi, strand_i, lo, hi, runs, sx, sy, sz,
             a = 2.0 * a - 1.0 / 64.0 if u <= 0.5 else a
             s = 0.5 * (si + s_sat[kk]) if pair_mean else s_global
             pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != strand_i)
-            f = -scale * s * (rhoi * s_rho[kk]) * (norm * a) / r
+            magnitude = scale * s * (rhoi * s_rho[kk]) * (norm * a)
+            f = -magnitude / r
             fx += f * dx if pull else 0.0
             fy += f * dy if pull else 0.0
             fz += f * dz if pull else 0.0
-    return fx, fy, fz
+            stiff += magnitude / (r - big_r) * (wi + s_w[kk]) if pull else 0.0
+    return fx, fy, fz, stiff
 
 
 @njit(cache=True, error_model='numpy')
-def _any_force(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, code, h,
-               support2, scale, s_global):
-    """Eq. 1 in any reading: the force on sorted particle ``k`` from the runs (scalar)."""
+def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w, code, h,
+              support2, scale, s_global):
+    """``_shifted_pull`` in any reading of eq. 2, for sorted particle ``k`` (scalar)."""
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     fx = 0.0
     fy = 0.0
     fz = 0.0
+    stiff = 0.0
     for t in range(runs):
         for kk in range(lo[t], hi[t]):
             dx = sx[k] - sx[kk]
@@ -245,33 +252,76 @@ def _any_force(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, co
                 continue                          # too far, or own strand: no cohesion
             s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
             r = math.sqrt(r2)
-            cr = _kernel(code, r, s_radius[k] + s_radius[kk], h, inv_h, norm)
-            f = -scale * s * (s_rho[k] * s_rho[kk]) * cr / r
+            big_r = s_radius[k] + s_radius[kk]
+            c = _kernel(code, r, big_r, h, inv_h, norm)
+            magnitude = scale * s * (s_rho[k] * s_rho[kk]) * c
+            if not magnitude > 0.0:
+                continue
+            f = -magnitude / r
             fx += f * dx
             fy += f * dy
             fz += f * dz
-    return fx, fy, fz
+            stiff += magnitude / (r - big_r) * (s_w[k] + s_w[kk])
+    return fx, fy, fz, stiff
+
+
+@njit(cache=True, fastmath=FASTMATH, error_model='numpy')
+def _bridge_drag(xi, yi, zi, si, strand_i, lo, hi, runs, sx, sy, sz, s_strand, s_sat, su, sv,
+                 sw, ui, vi, wi, inv_support2, rate_dt, s_global):
+    """Liquid-bridge drag on one particle: ``sum_j c_ij (u_j - u_i)`` and ``sum_j c_ij``.
+
+    ``u`` is a particle's displacement in this substep so far, ``c_ij = rate_dt * S *
+    (1 - r^2 / support^2)`` for other-strand particles within the support (in contact too).
+    """
+    pair_mean = s_global < 0.0
+    dx_sum = 0.0
+    dy_sum = 0.0
+    dz_sum = 0.0
+    c_sum = 0.0
+    for t in range(runs):
+        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+            dx = xi - sx[kk]
+            dy = yi - sy[kk]
+            dz = zi - sz[kk]
+            w = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_support2
+            s = 0.5 * (si + s_sat[kk]) if pair_mean else s_global
+            near = (w > 0.0) & (s_strand[kk] != strand_i)
+            c = rate_dt * s * w if near else 0.0
+            dx_sum += c * (su[kk] - ui)
+            dy_sum += c * (sv[kk] - vi)
+            dz_sum += c * (sw[kk] - wi)
+            c_sum += c
+    return dx_sum, dy_sum, dz_sum, c_sum
 
 
 @njit(cache=True, parallel=True, error_model='numpy')
-def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
-                    lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, code, h, support,
-                    scale, s_global, out):
-    """Eq. 1 summed per particle over particles of other strands: ``out[i] = sum_j F_ij``.
+def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
+                  lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, s_w, code, h, support,
+                  scale, s_global, dt, su, sv, sw, drag, out):
+    """Eq. 1 per particle over particles of other strands, as a force or as a displacement.
+
+    ``dt == 0``: ``out[i] = F_i = sum_j F_ij`` (N). ``dt > 0``: ``out[i]`` is the displacement
+    of one implicit (backward Euler, diagonal) step of length ``dt`` under those forces,
+    ``w_i dt^2 F_i / (1 + dt^2 K_i)`` with ``K_i = sum_j k_ij (w_i + w_j)`` (see
+    ``_shifted_pull``): a weak pull (``dt^2 K_i << 1``) moves the particle exactly as eq. 1's
+    force would, ``dt^2 F_i / m_i``; a stiff one at most closes the gap to contact, shared by
+    inverse mass, so the pull can never throw a particle past its partners. Roots (``w = 0``)
+    do not move.
 
     Sorted-order inputs ``s_*``, ``out`` (N, 3) by particle id; ``support`` bounds the
     kernel's support for every pair (<= the cell size); ``scale = delta * U_atten``;
     ``s_global < 0`` selects the pair mean of the saturations, else it is ``S_mean``. A dry
     pair (``S_mean = 0``) gives exactly 0. Every particle sums its own terms, so chunks never
     write the same memory. ``F_ij`` and ``F_ji`` come from the same operands (``rho_i rho_j``
-    and ``S_i + S_j`` commute exactly), so they cancel to round-off. Evaluating each pair once
-    and adding it to both particles was no faster: the grid's runs hold ~10 particles, too few
-    for the pair-once loop to vectorise well, and the evaluation from both sides needs no
-    accumulator rows.
+    and ``S_i + S_j`` commute exactly), so the forces cancel to round-off. Evaluating each
+    pair once and adding it to both particles was no faster: the grid's runs hold ~10
+    particles, too few for the pair-once loop to vectorise well, and the evaluation from both
+    sides needs no accumulator rows.
     """
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
     support2 = support * support
+    dt2 = dt * dt
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
@@ -283,13 +333,27 @@ def cohesion_forces(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slab
             runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
                                           cell_start, mask, lo, hi, runs, last)
             if code == SHIFTED:
-                fx, fy, fz = _shifted_force(sx[k], sy[k], sz[k], s_radius[k], s_sat[k],
-                                            s_rho[k], s_strand[k], lo, hi, runs, sx, sy, sz,
-                                            s_strand, s_radius, s_sat, s_rho, inv_h, norm,
-                                            scale, s_global)
+                fx, fy, fz, stiff = _shifted_pull(sx[k], sy[k], sz[k], s_radius[k], s_sat[k],
+                                                  s_rho[k], s_w[k], s_strand[k], lo, hi, runs,
+                                                  sx, sy, sz, s_strand, s_radius, s_sat,
+                                                  s_rho, s_w, inv_h, norm, scale, s_global)
             else:
-                fx, fy, fz = _any_force(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
-                                        s_sat, s_rho, code, h, support2, scale, s_global)
+                fx, fy, fz, stiff = _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
+                                              s_sat, s_rho, s_w, code, h, support2, scale,
+                                              s_global)
+            if dt > 0.0:
+                move = s_w[k] * dt2 / (1.0 + dt2 * stiff)
+                fx *= move
+                fy *= move
+                fz *= move
+                if drag > 0.0 and s_w[k] > 0.0:
+                    gx, gy, gz, c_sum = _bridge_drag(sx[k], sy[k], sz[k], s_sat[k], s_strand[k],
+                                                     lo, hi, runs, sx, sy, sz, s_strand, s_sat,
+                                                     su, sv, sw, su[k], sv[k], sw[k],
+                                                     1.0 / support2, drag * dt, s_global)
+                    fx += gx / (1.0 + c_sum)
+                    fy += gy / (1.0 + c_sum)
+                    fz += gz / (1.0 + c_sum)
             i = entries[k]
             out[i, 0] = fx
             out[i, 1] = fy
@@ -323,6 +387,14 @@ class CohesionPass:
         self.s_radius = np.zeros(n)
         self.s_sat = np.zeros(n)
         self.s_rho = np.zeros(n)
+        self.s_w = np.zeros(n)
+        self.inv_mass = np.zeros(n)
+        self.delta_p = np.zeros((n, 3))
+        self.moved = np.zeros((n, 3))         # displacement in the substep so far (drag)
+        self.su = np.zeros(n)
+        self.sv = np.zeros(n)
+        self.sw = np.zeros(n)
+        self.drag = 0.0
         self.h = self.code = self.delta = self.u_atten = self.s_mean = None
         self.configure(state, h, kernel, delta, u_atten, s_mean)
 
@@ -342,27 +414,54 @@ class CohesionPass:
         self.support = kernel_support(self.code, 2.0 * float(state.radius.max()), self.h)
         self.grid.set_cell_size(self.support)
 
-    def run(self, state, rho, out=None):
-        """Write eq. 1's total force on every particle into ``out`` (default ``state.force``).
+    def forces(self, state, rho, out=None):
+        """Eq. 1's total force on every particle into ``out`` (default ``state.force``).
 
-        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``).
+        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``, capped). The simulator
+        moves particles with ``attract``; the forces are for tests and diagnostics.
         """
         out = state.force if out is None else out
+        self._evaluate(state.x, state, rho, 0.0, out)
+        return out
+
+    def attract(self, p, state, rho, dt, drag=0.0):
+        """Move the predicted positions ``p`` (N, 3) by one implicit step of eq. 1 of ``dt``.
+
+        Evaluated on ``p`` every substep, after the prediction and before the minimum
+        distance: the pull of the positions it acts on, never a stale force (a force computed
+        once a step and held over the substeps adds energy every step), and never a move past
+        contact (see ``cohesion_pass``).
+        """
+        self.drag = float(drag)
+        if self._evaluate(p, state, rho, dt, self.delta_p):
+            _apply_delta(p, self.delta_p, state.n)
+
+    def _evaluate(self, x, state, rho, dt, out):
         n = state.n
         s_global = float(state.saturation[:n].mean()) if self.s_mean == 'global' else -1.0
         scale = self.delta * self.u_atten
         if s_global == 0.0 or scale == 0.0:
             out[:n] = 0.0
-            return
+            return False
         g = self.grid
-        g.build(state.x, n)
+        g.build(x, n)
+        _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
         gather_sorted(g.entries, n, state.saturation, self.s_sat)
         gather_sorted(g.entries, n, rho, self.s_rho)
-        cohesion_forces(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
-                        g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
-                        self.s_rho, self.code, self.h, self.support, scale, s_global, out)
+        gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+        drag = self.drag if dt > 0.0 else 0.0
+        if drag > 0.0:
+            np.subtract(x[:n], state.x[:n], out=self.moved[:n])
+            gather_sorted(g.entries, n, self.moved[:, 0], self.su)
+            gather_sorted(g.entries, n, self.moved[:, 1], self.sv)
+            gather_sorted(g.entries, n, self.moved[:, 2], self.sw)
+        cohesion_pass(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
+                      g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
+                      self.s_rho, self.s_w, self.code, self.h, self.support, scale, s_global,
+                      dt, self.su, self.sv, self.sw, drag, out)
+        return True
 
 
 # --- contact lists --------------------------------------------------------------------------

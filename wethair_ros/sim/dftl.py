@@ -2,9 +2,12 @@
 
 One substep is three passes, each parallel over strands:
 
-1. ``predict``: roots follow the head; the others integrate damping, gravity and external
-   forces (``p = x + dt v + dt^2 f / m``), then the bending spring pulls each particle toward
-   its rest direction in the head frame (before FTL, so inextensibility still holds after it).
+1. ``predict``: roots follow the head; the others take part of their leader's velocity (the
+   strand's internal friction, which damps bends and leaves the strand's swing almost
+   untouched), lose some to air damping, integrate gravity and external forces (``p = x + dt
+   v + dt^2 f / m``), then the bending spring pulls each particle toward its rest direction in
+   the head frame (before FTL, so inextensibility still holds after it). The per-particle
+   factors of a substep (``substep_factors``) change only with saturation: made once a step.
 2. ``follow_the_leader``: root to tip, each particle is put back at its rest length from its
    leader; a particle that would end up inside the head is slid onto the head's surface while
    keeping that length. The corrections ``d_i`` are kept.
@@ -67,10 +70,34 @@ def _slide_onto_surface(a0, a1, a2, l0, l1, l2, r, length):
     return c0 + k * w0, c1 + k * w1, c2 + k * w2
 
 
+def substep_factors(stiffness, damping, dt, keep, bend):
+    """Per-particle factors of a substep of ``dt``, into ``keep`` and ``bend``.
+
+    ``keep = exp(-damping dt)``: the velocity left after air damping. ``bend = 1 - (1 -
+    stiffness)^(dt / STIFFNESS_DT_REF)``: the fraction of the way to the rest direction the
+    bending spring moves a particle (stiffness is a fraction per 1/60 s).
+    """
+    np.multiply(damping, -dt, out=keep)
+    np.exp(keep, out=keep)
+    np.subtract(1.0, stiffness, out=bend)
+    np.power(bend, dt / STIFFNESS_DT_REF, out=bend)
+    np.subtract(1.0, bend, out=bend)
+
+
+def internal_friction(rate, dt):
+    """Fraction of the velocity relative to its leader a particle loses in a substep."""
+    return 1.0 - np.exp(-rate * dt)
+
+
 @njit(cache=True, parallel=True)
-def predict(x, v, p, force, mass, rest_local, stiffness, damping, strand_offset, strand_count,
+def predict(x, v, p, force, mass, rest_local, bend, keep, follow, strand_offset, strand_count,
             rot, trans, dt, gravity):
-    """Pass 1: predicted positions ``p`` (roots from the head pose, then the bending spring)."""
+    """Pass 1: predicted positions ``p`` (roots from the head pose, then the bending spring).
+
+    ``bend`` and ``keep`` are the per-particle factors of ``substep_factors``; ``follow`` is
+    ``internal_friction``: root to tip, a particle's velocity moves that fraction of the way to
+    its (already updated) leader's.
+    """
     for s in prange(strand_offset.shape[0]):
         o = strand_offset[s]
         r0, r1, r2 = _rotate(rot, rest_local[o, 0], rest_local[o, 1], rest_local[o, 2])
@@ -78,14 +105,13 @@ def predict(x, v, p, force, mass, rest_local, stiffness, damping, strand_offset,
         p[o, 1] = r1 + trans[1]
         p[o, 2] = r2 + trans[2]
         for i in range(o + 1, o + strand_count[s]):
-            keep = np.exp(-damping[i] * dt)
             inv_m = 1.0 / mass[i]
             for k in range(3):
-                v[i, k] *= keep
+                v[i, k] = (v[i, k] + follow * (v[i - 1, k] - v[i, k])) * keep[i]
                 p[i, k] = x[i, k] + dt * v[i, k] + dt * dt * force[i, k] * inv_m
             p[i, 2] -= dt * dt * gravity
             # Bending spring: pull toward the rest direction from the (already moved) leader.
-            a = 1.0 - (1.0 - stiffness[i]) ** (dt / STIFFNESS_DT_REF)
+            a = bend[i]
             e0, e1, e2 = _rotate(rot, rest_local[i, 0] - rest_local[i - 1, 0],
                                  rest_local[i, 1] - rest_local[i - 1, 1],
                                  rest_local[i, 2] - rest_local[i - 1, 2])
@@ -210,8 +236,11 @@ def reset_bad_strands(x, v, strand_offset, strand_count, rest_local, rot, trans,
 # --- NumPy references (vectorised over strands; all strands have m particles) ---------------
 
 def predict_reference(x, v, force, mass, rest_local, stiffness, damping, m, rot, trans, dt,
-                      gravity):
-    """Reference of ``predict``; returns ``(p, v)`` without touching the inputs."""
+                      gravity, internal_friction_rate=0.0):
+    """Reference of ``predict`` (with its factors from ``stiffness`` and ``damping``).
+
+    Returns ``(p, v)`` without touching the inputs.
+    """
     x = x.reshape(-1, m, 3)
     v = v.reshape(-1, m, 3).copy()
     rl = rest_local.reshape(-1, m, 3)
@@ -219,9 +248,12 @@ def predict_reference(x, v, force, mass, rest_local, stiffness, damping, m, rot,
     mass = mass.reshape(-1, m)
     stiff = stiffness.reshape(-1, m)
     damp = damping.reshape(-1, m)
+    follow = 1.0 - np.exp(-internal_friction_rate * dt)
+    keep = np.exp(-damp * dt)
+    for i in range(1, m):
+        v[:, i] = (v[:, i] + follow * (v[:, i - 1] - v[:, i])) * keep[:, i, None]
     p = np.empty_like(x)
     p[:, 0] = rl[:, 0] @ rot.T + trans
-    v[:, 1:] *= np.exp(-damp[:, 1:] * dt)[..., None]
     p[:, 1:] = x[:, 1:] + dt * v[:, 1:] + dt * dt * f[:, 1:] / mass[:, 1:, None]
     p[:, 1:, 2] -= dt * dt * gravity
     a = 1.0 - (1.0 - stiff) ** (dt / STIFFNESS_DT_REF)

@@ -50,6 +50,8 @@ class HairSimulator:
         self._stiffness_profile = np.empty(n)
         self._stiffness = np.empty(n)
         self._damping = np.empty(n)
+        self._keep = np.empty(n)
+        self._bend = np.empty(n)
         self._bad = np.zeros(s, dtype=np.bool_)
         self._finite = np.zeros(n, dtype=np.bool_)
         self._rho = np.zeros(n)
@@ -155,10 +157,9 @@ class HairSimulator:
         st = self.state
         self._guard()   # state written from outside since the last step never reaches a pass
         st.x_prev[:] = st.x
-        # Eq. 1 uses the density of the last step's end: the particles have not moved since.
-        self._timed('cohesion', self._cohesion)
         self._timed('saturation', self._saturation, dt)
         self._timed('dftl', self._dynamics, dt)
+        self.stage_ms['dftl'] -= self.stage_ms['cohesion']   # timed inside the substeps
         self._guard()
         # Density on the moved particles: refinement, the published fields and the next
         # step's cohesion all describe the positions they go out with.
@@ -174,14 +175,17 @@ class HairSimulator:
         fn(*args)
         self.stage_ms[stage] = (time.perf_counter() - t0) * 1e3
 
-    def _cohesion(self):
-        """Eq. 1 into ``state.force``; nothing to do (and zero force) while all hair is dry."""
+    def _cohesion_density(self):
+        """Eq. 1's rho for this step's substeps; False while cohesion has nothing to do.
+
+        The density of the last step's end (the particles have not moved since), capped.
+        """
         st = self.state
-        if self.params['cohesion.enabled'] and st.saturation.max() > 0.0:
-            self.cohesion.run(st, capped_rho(self.density_pass.rho_cohesion, st.mass,
-                                             self.params['cohesion.rho_max'], self._rho))
-        else:
-            st.force[:] = 0.0
+        if not (self.params['cohesion.enabled'] and st.saturation.max() > 0.0):
+            return False
+        capped_rho(self.density_pass.rho_cohesion, st.mass, self.params['cohesion.rho_max'],
+                   self._rho)
+        return True
 
     def _saturation(self, dt):
         """Water between touching strands, then along strands, absorption, drying, drips."""
@@ -197,14 +201,22 @@ class HairSimulator:
         substeps = p['substeps']
         h = dt / substeps
         separate = p['collision.strands']
+        cohesive = self._cohesion_density()
+        self.stage_ms['cohesion'] = 0.0
         # Wet hair is stiffer and more damped (METHOD.md §4), smoothly with saturation.
         np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
         np.minimum(self._stiffness, 0.999, out=self._stiffness)
         np.multiply(self.water.damping_scale, p['dynamics.damping'], out=self._damping)
+        dftl.substep_factors(self._stiffness, self._damping, h, self._keep, self._bend)
+        follow = dftl.internal_friction(p['dynamics.internal_friction'], h)
         for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
-            dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._stiffness,
-                         self._damping, st.strand_offset, st.strand_count, rot, trans, h,
+            dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._bend,
+                         self._keep, follow, st.strand_offset, st.strand_count, rot, trans, h,
                          p['dynamics.gravity'])
+            if cohesive:
+                t0 = time.perf_counter()
+                self.cohesion.attract(st.p, st, self._rho, h, p['cohesion.drag'])
+                self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
             if separate:
                 self.separation.run(st.p, st)
             dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,
