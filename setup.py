@@ -29,7 +29,10 @@ setup(
             'ros-jazzy-rclpy[fastrtps]>=7.1,<7.2',
             'ros-jazzy-common-interfaces>=5.3,<5.4',
         ],
+        # USD grooms (groom.kind usd): Pixar's USD, imported only when a USD file is read.
+        'usd': ['usd-core>=26.11,<27'],
         'test': [
+            'usd-core>=26.11,<27',
             'pytest>=8,<10',
             'pyyaml>=6,<7',
             'flake8>=7,<8',

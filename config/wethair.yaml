@@ -6,8 +6,10 @@
 
     # simulation steps per second (wall clock) [Hz] range 1 .. 1000
     rate_hz: 30.0
-    # DFTL substeps per simulation step range 1 .. 32
+    # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in substeps of 1/(rate_hz x substeps) range 1 .. 32
     substeps: 2
+    # simulated time per step at most: beyond it (a machine that cannot hold rate_hz) the hair is carried with the head and the simulation falls behind the wall clock [s] range 0.001 .. 10
+    max_step: 0.1
     # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
     threads: 0
     # frame of every published message and of the head pose
@@ -31,17 +33,23 @@
     # reject poses whose header.frame_id is set and differs from frame_id
     pose.check_frame: true
 
-    # two_strands (paper figs. 3-4), scalp (Fibonacci cap) or file one of two_strands | scalp | file (read-only)
+    # two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, or USD by its extension) or usd one of two_strands | scalp | file | usd (read-only)
     groom.kind: "scalp"
-    # Cem Yuksel .hair file, used when groom.kind is 'file' (read-only)
+    # groom file: Cem Yuksel .hair, or USD (.usd/.usda/.usdc) BasisCurves (read-only)
     groom.file: ""
-    # metres per unit of groom.file (0.01: a file in centimetres) range 1e-06 .. 1000 (read-only)
+    # head: scale and move the groom so its roots lie on the head; none: as given, with file_scale, file_up_axis and file_offset one of head | none (read-only)
+    groom.file_fit: "head"
+    # metres per unit of a .hair file (0.01: centimetres), with file_fit none range 1e-06 .. 1000 (read-only)
     groom.file_scale: 0.01
-    # up axis of groom.file (y: converted to REP-103 Z up) one of z | y (read-only)
-    groom.file_up_axis: "z"
+    # x, y, z added to the groom after scaling, with file_fit none [m] range -100 .. 100 (read-only)
+    groom.file_offset: [0.0, 0.0, 0.0]
+    # up axis of a .hair file (turned to REP-103 Z up; USD files carry their own) one of +x | -x | +y | -y | +z | -z (read-only)
+    groom.file_up_axis: "+z"
+    # file grooms: particle spacing along a strand, so short strands get few particles (3 at least) and long ones many (256 at most); 0: particles_per_strand each [m] range 0 .. 0.5 (read-only)
+    groom.segment_length: 0.008
     # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
     groom.strands: 200
-    # guide particles per strand (root included) range 3 .. 256 (read-only)
+    # guide particles per strand (root included; file grooms: with segment_length 0) range 3 .. 256 (read-only)
     groom.particles_per_strand: 32
     # strand length [m] range 0.005 .. 5 (read-only)
     groom.length: 0.25

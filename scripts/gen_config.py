@@ -26,6 +26,9 @@ def yaml_value(value):
         return text if ('.' in text or 'e' in text) else text + '.0'
     if isinstance(value, int):
         return str(value)
+    if isinstance(value, (tuple, list)):
+        return '[' + ', '.join(yaml_value(float(v)) for v in value) + ']'
+
     return '"' + value.replace('"', '\\"') + '"'
 
 

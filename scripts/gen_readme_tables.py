@@ -22,6 +22,8 @@ def _default(p):
         return 'true' if p.default else 'false'
     if isinstance(p.default, str):
         return f'`"{p.default}"`'
+    if isinstance(p.default, tuple):
+        return '`[' + ', '.join(f'{v:g}' for v in p.default) + ']`'
     return f'`{p.default:g}`' if isinstance(p.default, float) else f'`{p.default}`'
 
 

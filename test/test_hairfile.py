@@ -5,8 +5,11 @@ import struct
 import numpy as np
 import pytest
 
-from wethair_ros.sim.hairfile import (HairFileError, load_groom, read_hair, read_hair_arrays,
-                                      resample_strand, write_hair)
+from wethair_ros import parameters
+from wethair_ros.sim.groom import file_groom
+from wethair_ros.sim.hairfile import (HairFileError, read_hair, read_hair_arrays, resample_strand,
+                                      write_hair)
+from wethair_ros.sim.placement import up_rotation
 
 
 def generated_groom(n_strands=40, seed=3):
@@ -184,12 +187,23 @@ def test_resampling_a_straight_line_gives_equal_segments():
         resample_strand(line, 1)
 
 
-def test_load_groom_layout_units_and_axes(tmp_path):
+def file_params(path, **overrides):
+    """Parameters of a file groom placed as given (fit none) on a head too small to touch it."""
+    return parameters.validate({'groom.kind': 'file', 'groom.file': str(path),
+                                'groom.file_fit': 'none', 'groom.file_scale': 1.0,
+                                'groom.segment_length': 0.0, 'head.radius': 0.01,
+                                **overrides})
+
+
+def test_file_groom_layout_units_offset_and_axes(tmp_path):
     strands = generated_groom(30)
     path = tmp_path / 'groom.hair'
     write_hair(path, strands, scale=0.01)          # centimetres in the file
     m = 8
-    rest, offset, count = load_groom(path, m, scale=0.01, offset=(0.0, 0.0, 0.02))
+    groom = file_groom(file_params(path, **{'groom.file_scale': 0.01,
+                                            'groom.file_offset': [0.0, 0.0, 0.02],
+                                            'groom.particles_per_strand': m}))
+    rest, offset, count = groom.rest_local, groom.strand_offset, groom.strand_count
     assert rest.shape == (30 * m, 3)
     np.testing.assert_array_equal(offset, np.arange(30) * m)
     np.testing.assert_array_equal(count, m)
@@ -201,15 +215,35 @@ def test_load_groom_layout_units_and_axes(tmp_path):
     original = np.array([np.linalg.norm(np.diff(s, axis=0), axis=1).sum() for s in strands])
     assert np.all(resampled <= original * (1 + 1e-6))
     assert np.all(resampled >= 0.9 * original)
+    assert groom.placement.fit == 'none' and groom.placement.pushed_out == 0
 
-    # A Y-up file (face along +z) comes out Z-up with the face along +x.
-    up_strand = [np.array([[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]),
-                 np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1.0]])]
-    write_hair(tmp_path / 'yup.hair', up_strand)
-    rest, _, _ = load_groom(tmp_path / 'yup.hair', 2, up_axis='y')
-    np.testing.assert_allclose(rest[1], [0.0, 0.0, 1.0], atol=1e-12)
-    np.testing.assert_allclose(rest[3], [1.0, 0.0, 0.0], atol=1e-12)
+    groom = file_groom(file_params(path, **{'groom.strands': 7}))
+    assert groom.n_strands == 7
+    assert len(np.unique(groom.rest_local[groom.strand_offset], axis=0)) == 7   # distinct
 
-    rest, offset, _ = load_groom(path, m, max_strands=7)
-    assert len(offset) == 7
-    assert len(np.unique(rest[offset], axis=0)) == 7     # distinct strands picked
+
+# Where each file axis goes, for every up axis: up becomes +z, and the turn is proper.
+UP_CASES = {'+z': ('x', 'y', 'z'), '-z': ('x', '-y', '-z'), '+y': ('y', 'z', 'x'),
+            '-y': ('-y', '-z', 'x'), '+x': ('z', 'x', 'y'), '-x': ('-z', 'x', '-y')}
+
+
+@pytest.mark.parametrize('up', sorted(UP_CASES))
+def test_every_up_axis_turns_the_file_up_to_z(tmp_path, up):
+    """File axes x, y, z as three strands from the origin; where each one points after."""
+    axes = np.eye(3)
+    write_hair(tmp_path / 'axes.hair', [np.array([[0.0, 0.0, 0.0], a]) for a in axes])
+    groom = file_groom(file_params(tmp_path / 'axes.hair', **{
+        'groom.file_up_axis': up, 'groom.particles_per_strand': 3,
+        'groom.file_offset': [0.0, 0.0, 1.0]}))
+    tips = groom.rest_local[groom.strand_offset + 2] - [0.0, 0.0, 1.0]
+    for tip, name in zip(tips, UP_CASES[up]):
+        expected = (-1.0 if name[0] == '-' else 1.0) * np.eye(3)['xyz'.index(name[-1])]
+        np.testing.assert_allclose(tip, expected, atol=1e-12)
+    file_up = np.eye(3)['xyz'.index(up[1])] * (1.0 if up[0] == '+' else -1.0)
+    np.testing.assert_allclose(up_rotation(up) @ file_up, [0.0, 0.0, 1.0])
+    assert np.linalg.det(up_rotation(up)) == pytest.approx(1.0)
+
+
+def test_a_bad_up_axis_is_refused_naming_the_choices():
+    with pytest.raises(ValueError, match=r"'groom.file_up_axis' = 'y' is not one of \+x, -x"):
+        parameters.validate({'groom.file_up_axis': 'y'})

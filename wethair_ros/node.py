@@ -37,7 +37,8 @@ from wethair_ros.messages import (build_marker_array_serialized, build_point_clo
                                   marker_count)
 from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_params import descriptor
-from wethair_ros.sim.hairfile import HairFileError
+from wethair_ros.sim import placement as placing
+from wethair_ros.sim.groom import from_params as groom_from_params, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError
 from wethair_ros.sim.simulator import compile_kernels, HairSimulator
 
@@ -71,15 +72,19 @@ class WetHairNode(Node):
         self._max_pose_age = 0.0
         self.finished = Future()
 
-        # Rerun first: a signal during the kernel compilation (seconds, minutes on a cold cache)
+        # The groom first: a bad file or placement stops the start before anything is written.
+        groom = self._build_groom()
+        # Then Rerun (written aside, it replaces rerun.path only once the node runs), before
+        # the kernels: a signal during their compilation (seconds, minutes on a cold cache)
         # still leaves a recording that verifies.
-        self._open_rerun()
+        self._open_rerun(groom)
         try:
-            self._build_simulator()
-        except BaseException:
+            self._build_simulator(groom)
+        except BaseException as e:
             with STOPPER.deferred():
-                self.rerun.close()
+                self.rerun.close(discard=not isinstance(e, KeyboardInterrupt))
             raise
+        self.rerun.commit()     # the node can run: the recording takes rerun.path now
         # Compared with each new pose: a first pose far from the start teleports too.
         self._last_position = self.sim.head.position.copy()
         if self.rerun.active:
@@ -109,9 +114,11 @@ class WetHairNode(Node):
         self.total_step_ms = 0.0
         self.first_publish_time = None
         self.start_time = time.monotonic()
+        counts = self.sim.state.strand_count
+        per_strand = (f'x {counts[0]} particles' if counts.min() == counts.max() else
+                      f'({counts.min()} to {counts.max()} particles, {counts.sum()} in all)')
         self.get_logger().info(
-            f"simulating {self.sim.state.n_strands} strands x "
-            f"{self.config['groom.particles_per_strand']} particles at "
+            f"simulating {self.sim.state.n_strands} strands {per_strand} at "
             f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
             f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
         self._check_threads()
@@ -130,25 +137,49 @@ class WetHairNode(Node):
             reason = _reason(param, value)
             if reason is not None:
                 raise ConfigError(f'{reason}; allowed: {_allowed(param)}')
-            config[param.name] = float(value) if isinstance(param.default, float) else value
-        if config['groom.kind'] == 'file' and not config['groom.file']:
-            raise ConfigError("parameter 'groom.file' must name a .hair file when groom.kind "
-                              "is 'file'")
+            config[param.name] = param.coerce(value)
+        if config['groom.kind'] in ('file', 'usd') and not config['groom.file']:
+            raise ConfigError("parameter 'groom.file' must name a .hair or USD file when "
+                              f"groom.kind is '{config['groom.kind']}'")
         if not config['frame_id']:
             raise ConfigError("parameter 'frame_id' must not be empty")
         return config
 
-    def _build_simulator(self):
+    def _build_groom(self):
+        """The groom of the parameters; a file groom's placement is logged (and warned about)."""
+        try:
+            groom = groom_from_params(self.config)
+        except (OSError, ValueError) as e:   # a missing, corrupt or unplaceable file, ...
+            prefix = "parameter 'groom.file': " if groom_is_file(self.config) else ''
+            raise ConfigError(f'{prefix}{e}') from None
+        if groom.placement is not None:
+            self._log_placement(groom)
+        return groom
+
+    def _log_placement(self, groom):
+        log, placement = self.get_logger(), groom.placement
+        lo, hi = groom.rest_local.min(axis=0), groom.rest_local.max(axis=0)
+        counts = groom.strand_count
+        lengths = np.array([placing.strand_length(groom.rest_local[o:o + c])
+                            for o, c in zip(groom.strand_offset, counts)])
+        size = ' x '.join(f'{v:.3f}' for v in hi - lo)
+        log.info(f"groom '{self.config['groom.file']}': {groom.n_strands} strands, "
+                 f'{counts.sum()} particles ({counts.min()} to {counts.max()} per strand), '
+                 f'strands {1e3 * lengths.min():.0f} to {1e3 * lengths.max():.0f} mm long, '
+                 f'box {size} m')
+        log.info(f'groom placement: {placement.describe()}')
+        if placement.off_head:
+            self._warn('groom_off_head', f'{placement.off_head} of {len(placement.root_distance)} '
+                       f'roots are more than {placing.WARN_HAIR_RADII:g} hair radii '
+                       f"({1e3 * placing.WARN_HAIR_RADII * self.config['groom.hair_radius']:.1f} "
+                       'mm) from the head surface: check groom.file_fit, groom.file_scale, '
+                       'groom.file_offset and groom.file_up_axis, and head.radius')
+
+    def _build_simulator(self, groom):
         self.get_logger().info('compiling the numba kernels (seconds on the first run, then '
                                'cached) ...')
         t0 = time.monotonic()
-        try:
-            self.sim = HairSimulator(self.config)
-        except HairFileError as e:            # missing, truncated or corrupt
-            raise ConfigError(f"parameter 'groom.file': {e}; allowed: a Cem Yuksel .hair "
-                              "file") from None
-        except (OSError, ValueError) as e:   # a groom that cannot be built
-            raise ConfigError(str(e)) from None
+        self.sim = HairSimulator(self.config, groom=groom)
         compile_kernels(self.config)
         self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
         self._build_messages(self.sim.output)           # and the message builders' kernels
@@ -163,19 +194,23 @@ class WetHairNode(Node):
         build_marker_array_serialized(output, stamp, self.config['frame_id'],
                                       max_strands=self.config['markers.max_strands'])
 
-    def _open_rerun(self):
+    def _open_rerun(self, groom):
         c = self.config
         with STOPPER.deferred():    # a signal here would leave a half-written file header
-            self._make_rerun_logger(c)
+            self._make_rerun_logger(c, groom)
         if self.rerun.active:
             self.get_logger().info(f"Rerun: {c['rerun.mode']} -> {self.rerun.target}")
 
-    def _make_rerun_logger(self, c):
+    def _make_rerun_logger(self, c, groom):
+        head = c['head.radius'] * np.array([c['head.scale_x'], c['head.scale_y'], 1.0])
+        # The view frames the groom and the head, at the start pose (the origin).
+        bounds = (np.minimum(groom.rest_local.min(axis=0), -head),
+                  np.maximum(groom.rest_local.max(axis=0), head))
         self.rerun = RerunLogger(
             mode=c['rerun.mode'], path=c['rerun.path'], url=c['rerun.url'], bind=c['rerun.bind'],
             decimation=c['rerun.decimation'], max_strands=c['rerun.max_strands'],
-            hair_radius=c['groom.hair_radius'], head_radius=c['head.radius'],
-            log_error=self.get_logger().error)
+            hair_radius=c['groom.hair_radius'], head_radius=c['head.radius'], bounds=bounds,
+            log_error=self.get_logger().error, aside=True)
 
     def _start_step_timer(self):
         if self._step_timer is not None:
@@ -299,8 +334,7 @@ class WetHairNode(Node):
     def _apply_parameters(self, params):
         changes = {p.name: p.value for p in params if p.name in parameters.BY_NAME}
         for name, value in changes.items():
-            self.config[name] = float(value) if isinstance(
-                parameters.BY_NAME[name].default, float) else value
+            self.config[name] = parameters.BY_NAME[name].coerce(value)
         sim_changes = {k: self.config[k] for k in changes if not k.startswith(NODE_LEVEL)}
         if sim_changes:
             self.sim.update_params(sim_changes)

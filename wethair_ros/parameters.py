@@ -24,10 +24,22 @@ class Param:
     @property
     def type_name(self) -> str:
         """The ROS type of the parameter, from its default."""
-        return {bool: 'bool', int: 'int', float: 'double', str: 'string'}[type(self.default)]
+        return {bool: 'bool', int: 'int', float: 'double', str: 'string',
+                tuple: 'double[]'}[type(self.default)]
+
+    def coerce(self, value):
+        """``value`` (already checked) as the table's type.
+
+        An int for a double becomes a float, a sequence for a double array a list of floats.
+        """
+        if isinstance(self.default, tuple):
+            return [float(v) for v in value]
+        return float(value) if isinstance(self.default, float) else value
 
     def check(self, value) -> Optional[str]:
         """Return None when ``value`` is allowed, else the reason it is not."""
+        if isinstance(self.default, tuple):
+            return self._check_array(value)
         expected = type(self.default)
         if expected is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
@@ -44,12 +56,32 @@ class Param:
                     f"{', '.join(self.choices)}")
         return None
 
+    def _check_array(self, value) -> Optional[str]:
+        n = len(self.default)
+        if isinstance(value, (str, bytes, bool)) or not hasattr(value, '__len__'):
+            return (f"parameter '{self.name}' must be of type {self.type_name} (a list of {n} "
+                    f"numbers), got {type(value).__name__} {value!r}")
+        values = list(value)
+        if len(values) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                       for v in values):
+            return (f"parameter '{self.name}' must be a list of {n} numbers, got "
+                    f"{values!r}")
+        lo, hi = self.range
+        if not all(lo <= v <= hi for v in values):   # also False for NaN
+            return (f"parameter '{self.name}' = {values!r} has a value out of range "
+                    f"[{lo}, {hi}]{(' ' + self.unit) if self.unit else ''}")
+        return None
+
 
 P = Param
 PARAMETERS = (
     # --- node loop -------------------------------------------------------------------------
     P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
-    P('substeps', 2, 'DFTL substeps per simulation step', (1, 32)),
+    P('substeps', 2, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
+      'the last one in substeps of 1/(rate_hz x substeps)', (1, 32)),
+    P('max_step', 0.1, 'simulated time per step at most: beyond it (a machine that cannot hold '
+      'rate_hz) the hair is carried with the head and the simulation falls behind the wall '
+      'clock', (0.001, 10.0), unit='s'),
     P('threads', 0, 'threads of the simulation kernels (0 = all numba has, one per core); fewer '
       'leave cores to the rest of the robot', (0, 1024)),
     P('frame_id', 'world', 'frame of every published message and of the head pose'),
@@ -64,18 +96,27 @@ PARAMETERS = (
     P('pose.check_frame', True,
       'reject poses whose header.frame_id is set and differs from frame_id'),
     # --- groom -----------------------------------------------------------------------------
-    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap) or file',
-      choices=('two_strands', 'scalp', 'file'), read_only=True),
-    P('groom.file', '', "Cem Yuksel .hair file, used when groom.kind is 'file'",
+    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, '
+      'or USD by its extension) or usd', choices=('two_strands', 'scalp', 'file', 'usd'),
       read_only=True),
-    P('groom.file_scale', 0.01, 'metres per unit of groom.file (0.01: a file in centimetres)',
-      (1e-6, 1e3), read_only=True),
-    P('groom.file_up_axis', 'z', 'up axis of groom.file (y: converted to REP-103 Z up)',
-      choices=('z', 'y'), read_only=True),
+    P('groom.file', '', "groom file: Cem Yuksel .hair, or USD (.usd/.usda/.usdc) BasisCurves",
+      read_only=True),
+    P('groom.file_fit', 'head', 'head: scale and move the groom so its roots lie on the head; '
+      'none: as given, with file_scale, file_up_axis and file_offset', choices=('head', 'none'),
+      read_only=True),
+    P('groom.file_scale', 0.01, 'metres per unit of a .hair file (0.01: centimetres), with '
+      'file_fit none', (1e-6, 1e3), read_only=True),
+    P('groom.file_offset', (0.0, 0.0, 0.0), 'x, y, z added to the groom after scaling, with '
+      'file_fit none', (-100.0, 100.0), read_only=True, unit='m'),
+    P('groom.file_up_axis', '+z', 'up axis of a .hair file (turned to REP-103 Z up; USD '
+      'files carry their own)', choices=('+x', '-x', '+y', '-y', '+z', '-z'), read_only=True),
+    P('groom.segment_length', 0.008, 'file grooms: particle spacing along a strand, so short '
+      'strands get few particles (3 at least) and long ones many (256 at most); 0: '
+      'particles_per_strand each', (0.0, 0.5), read_only=True, unit='m'),
     P('groom.strands', 200, 'guide strands on the scalp cap (file: at most this many)',
       (1, 100000), read_only=True),
-    P('groom.particles_per_strand', 32, 'guide particles per strand (root included)', (3, 256),
-      read_only=True),
+    P('groom.particles_per_strand', 32, 'guide particles per strand (root included; file grooms: '
+      'with segment_length 0)', (3, 256), read_only=True),
     P('groom.length', 0.25, 'strand length', (0.005, 5.0), read_only=True, unit='m'),
     P('groom.cap_angle_deg', 110.0, 'roots cover the cap up to this polar angle from the crown',
       (1.0, 180.0), read_only=True, unit='deg'),
@@ -161,7 +202,7 @@ BY_NAME = {p.name: p for p in PARAMETERS}
 
 def defaults() -> dict:
     """All parameters at their defaults, as a flat ``{name: value}`` dict."""
-    return {p.name: p.default for p in PARAMETERS}
+    return {p.name: p.coerce(p.default) for p in PARAMETERS}
 
 
 def validate(values: dict) -> dict:
@@ -174,5 +215,5 @@ def validate(values: dict) -> dict:
         reason = param.check(value)
         if reason is not None:
             raise ValueError(reason)
-        merged[name] = float(value) if isinstance(param.default, float) else value
+        merged[name] = param.coerce(value)
     return merged

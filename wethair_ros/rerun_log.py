@@ -40,6 +40,7 @@ curve stays unbroken. With smooth wetness this costs a few extra vertices per st
 """
 
 import atexit
+import contextlib
 import datetime
 import logging
 import math
@@ -195,7 +196,7 @@ class RerunLogger:
     def __init__(self, mode='file', path='wethair.rrd', url=DEFAULT_URL, bind='127.0.0.1',
                  port=DEFAULT_PORT, decimation=3, max_strands=300, hair_radius=0.001,
                  head_radius=0.1, head_center=(0.0, 0.0, 0.0), log_error=None,
-                 application_id=APPLICATION_ID):
+                 application_id=APPLICATION_ID, bounds=None, aside=False):
         if mode not in MODES:
             raise ValueError(f"rerun mode must be one of {', '.join(MODES)}, got {mode!r}")
         if int(decimation) < 1:
@@ -213,10 +214,14 @@ class RerunLogger:
         self._picked = None
         self.frames_logged = 0
         self.target = None    # what the sink writes to / listens on, for the caller's log
+        # File mode with ``aside``: written to ``<path>.part`` until ``commit`` (or ``close``)
+        # renames it to ``path``, so a start that fails leaves a recording there untouched.
+        self._aside = None
+        self._write_aside = bool(aside)
         if mode == 'none':
             return
         self._rr = _rerun()
-        blueprint = default_blueprint(head_radius, head_center)
+        blueprint = default_blueprint(head_radius, head_center, bounds)
         batcher = None
         if mode == 'file':
             batcher = self._rr.ChunkBatcherConfig(
@@ -243,11 +248,15 @@ class RerunLogger:
         """Attach the sink of ``self.mode``; return None, or why it could not be opened."""
         rec = self._rec
         if self.mode == 'file':
+            path = os.fspath(path)
+            writing = path + '.part' if self._write_aside else path
             try:   # fail here, in plain words, rather than half-way inside Rerun
-                open(path, 'wb').close()
+                open(writing, 'wb').close()
             except OSError as exc:
-                return f'cannot write {path!r}: {exc.strerror or exc}'
-            rec.save(path, default_blueprint=blueprint)
+                return f'cannot write {writing!r}: {exc.strerror or exc}'
+            rec.save(writing, default_blueprint=blueprint)
+            if writing != path:
+                self._aside = (writing, path)
             self.target = os.path.abspath(path)
         elif self.mode == 'connect':
             parsed = urlparse(url)
@@ -431,9 +440,32 @@ class RerunLogger:
         return True
 
     # --- shutdown -----------------------------------------------------------------------------
-    def close(self, timeout_sec=5.0):
-        """Flush and close the sink (the file gets its footer). Safe twice and from a signal."""
+    def commit(self):
+        """A file written aside takes its place at ``path`` now (it stays open); else a no-op."""
+        aside, self._aside = self._aside, None
+        if aside is None:
+            return
+        try:
+            os.replace(*aside)
+        except OSError as exc:
+            self._fail(f'rerun: cannot move {aside[0]!r} to {aside[1]!r}: '
+                       f'{exc.strerror or exc}; Rerun logging is off', True)
+
+    def close(self, timeout_sec=5.0, discard=False):
+        """Flush and close the sink (the file gets its footer). Safe twice and from a signal.
+
+        A file still written aside is moved to its place, or removed with ``discard``.
+        """
         rec, self._rec = self._rec, None
+        if discard and self._aside is not None:
+            aside, self._aside = self._aside, None
+            if rec is not None:
+                with contextlib.suppress(Exception):
+                    rec.disconnect()
+            with contextlib.suppress(OSError):
+                os.remove(aside[0])
+            return
+        self.commit()
         if rec is None:
             return
         try:
@@ -461,14 +493,30 @@ def _strip_array(rr, points, offsets):
     return pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), values, type=strip_type)
 
 
-def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0)):
-    """The 3D view (camera on the head and the hanging hair) beside the statistics plots."""
+def camera(head_radius=0.1, head_center=(0.0, 0.0, 0.0), bounds=None):
+    """``(eye, target)`` of the 3D view.
+
+    On the box ``bounds`` (min, max corners: the groom and the head), or without it around the
+    head and the hair hanging below it.
+    """
+    if bounds is None:
+        # Hair hangs ~2.5 head radii below the crown: aim a little below the head centre and
+        # stand off far enough (front-left, slightly above) to see crown and tips.
+        center = np.asarray(head_center, dtype=np.float64).reshape(3)
+        return (center + head_radius * np.array([3.0, -3.8, 0.9]),
+                center + head_radius * np.array([0.0, 0.0, -1.0]))
+    lo, hi = (np.asarray(b, dtype=np.float64).reshape(3) for b in bounds)
+    target = 0.5 * (lo + hi)
+    half_diagonal = 0.5 * np.linalg.norm(hi - lo)
+    # The same direction (front-left, slightly above), far enough to see the whole box.
+    direction = np.array([3.0, -3.8, 0.9]) / np.linalg.norm([3.0, -3.8, 0.9])
+    return target + 2.2 * max(half_diagonal, 1e-3) * direction, target
+
+
+def default_blueprint(head_radius=0.1, head_center=(0.0, 0.0, 0.0), bounds=None):
+    """The 3D view (camera on ``bounds``, or on the head) beside the statistics plots."""
     import rerun.blueprint as rrb
-    center = np.asarray(head_center, dtype=np.float64).reshape(3)
-    # Hair hangs ~2.5 head radii below the crown: aim a little below the head centre and
-    # stand off far enough (front-left, slightly above) to see crown and tips.
-    target = center + head_radius * np.array([0.0, 0.0, -1.0])
-    eye = center + head_radius * np.array([3.0, -3.8, 0.9])
+    eye, target = camera(head_radius, head_center, bounds)
     view3d = rrb.Spatial3DView(
         origin='/world', name='hair: strands pale (dry) to blue (wet), guides yellow, refined red',
         background=rrb.Background(kind=rrb.BackgroundKind.SolidColor, color=[38, 40, 46]),

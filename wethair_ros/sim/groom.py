@@ -2,13 +2,18 @@
 
 A groom is ``(rest_local, strand_offset, strand_count)``: particle positions in the head frame,
 root first, strand by strand. Three sources: the paper's two-strand scene (figs. 3 and 4), a
-scalp cap of strands rooted on a Fibonacci lattice, and Cem Yuksel's ``.hair`` files.
+scalp cap of strands rooted on a Fibonacci lattice, and groom files: Cem Yuksel's ``.hair``
+(``hairfile``) and USD ``BasisCurves`` (``usdfile``), put on the head by ``placement``.
 """
 
 import math
 from dataclasses import dataclass
+import os
+from typing import Optional
 
 import numpy as np
+
+from . import placement as placing
 
 
 @dataclass
@@ -19,6 +24,7 @@ class Groom:
     strand_offset: np.ndarray   # (S,) int32
     strand_count: np.ndarray    # (S,) int32
     collide_with_head: bool = True
+    placement: Optional[placing.Placement] = None   # file grooms: how they were put on the head
 
     @property
     def n_strands(self):
@@ -158,10 +164,77 @@ def from_params(params):
                          params['groom.cap_angle_deg'], params['groom.hair_radius'],
                          params['groom.curl_radius'], params['groom.curl_turns'],
                          params['groom.seed'])
-    if kind == 'file':
-        from .hairfile import load_groom
-        rest_local, offsets, counts = load_groom(
-            params['groom.file'], m, scale=params['groom.file_scale'],
-            up_axis=params['groom.file_up_axis'], max_strands=params['groom.strands'])
-        return Groom(rest_local, offsets, counts, collide_with_head=True)
+    if is_file(params):
+        return file_groom(params)
     raise ValueError(f"unknown groom.kind '{kind}'")
+
+
+def is_file(params):
+    """Whether the groom comes from ``groom.file``."""
+    return params['groom.kind'] in ('file', 'usd')
+
+
+def is_usd(params):
+    """Whether the groom is read from a USD file (kind ``usd``, or ``file`` named .usd*)."""
+    name = params['groom.file'].lower()
+    return params['groom.kind'] == 'usd' or (params['groom.kind'] == 'file'
+                                             and name.endswith(USD_EXTENSIONS))
+
+
+USD_EXTENSIONS = ('.usd', '.usda', '.usdc', '.usdz')
+
+
+def file_groom(params):
+    """The groom of ``groom.file`` (.hair or USD), placed on the head and resampled.
+
+    A .hair file's units and up axis are ``groom.file_scale`` and ``groom.file_up_axis``; a
+    USD stage carries its own (``metersPerUnit``, ``upAxis``). Then ``groom.file_fit``
+    (``placement.place``), at most ``groom.strands`` strands evenly picked, and every strand
+    resampled by ``groom.segment_length`` (0: ``groom.particles_per_strand`` each).
+    """
+    path = params['groom.file']
+    if is_usd(params):
+        from .usdfile import read_usd_curves
+        strands, scale, up_axis = read_usd_curves(path)
+    else:
+        from .hairfile import read_hair
+        strands, scale, up_axis = read_hair(path), params['groom.file_scale'], \
+            params['groom.file_up_axis']
+    axes = params['head.radius'] * np.array([params['head.scale_x'], params['head.scale_y'], 1.0])
+    placed, placement = placing.place(strands, axes, params['groom.hair_radius'],
+                                      fit=params['groom.file_fit'], scale=scale,
+                                      offset=params['groom.file_offset'], up_axis=up_axis)
+    groom = sampled_groom(placed, path, params['groom.strands'],
+                          params['groom.segment_length'], params['groom.particles_per_strand'],
+                          placement)
+    is_root = np.zeros(len(groom.rest_local), dtype=bool)
+    is_root[groom.strand_offset] = True
+    placement.pushed_out = placing.push_out(groom.rest_local, is_root,
+                                            axes + params['groom.hair_radius'])
+    return groom
+
+
+def sampled_groom(strands, path, max_strands, segment_length, particles, placement=None):
+    """A ``Groom`` of ``strands`` (metres, head frame), at most ``max_strands`` evenly picked.
+
+    Each strand is resampled by arc length to particles ``segment_length`` apart (3 to 256),
+    or to ``particles`` when ``segment_length`` is 0. Strands of zero length are dropped; if
+    none is left, ``ValueError`` names ``path``.
+    """
+    from .hairfile import resample_strand
+    if len(strands) > max_strands:
+        # Truncation (not rounding) keeps the picks distinct: they are >= 1 apart.
+        picks = np.linspace(0, len(strands) - 1, max(int(max_strands), 1)).astype(int)
+        strands = [strands[i] for i in picks]
+    resampled = []
+    for s in strands:
+        length = placing.strand_length(s)
+        if length > 0.0:
+            m = placing.particle_count(length, segment_length) if segment_length > 0 else particles
+            resampled.append(resample_strand(s, m))
+    if not resampled:
+        raise ValueError(f"groom file '{os.fspath(path)}': every strand has zero length")
+    counts = np.array([len(s) for s in resampled], dtype=np.int32)
+    offsets = (np.cumsum(counts) - counts).astype(np.int32)
+    return Groom(np.concatenate(resampled), offsets, counts, collide_with_head=True,
+                 placement=placement)

@@ -224,39 +224,3 @@ def resample_strand(points, m):
         out[:, axis] = np.interp(target, arc, points[:, axis])
     out[0], out[-1] = points[0], points[-1]
     return out
-
-
-def load_groom(path, m, scale=1.0, offset=(0.0, 0.0, 0.0), up_axis='z', max_strands=None):
-    """A .hair file as the simulator's rest shape, every strand resampled to ``m`` particles.
-
-    Returns ``(rest_local (S*m, 3) float64, strand_offset (S,) int32, strand_count (S,)
-    int32)``, root first (the layout of ``state.HairState``).
-
-    ``rest_local`` is in the head frame: file points times ``scale`` (metres per file unit),
-    turned to REP-103 (x forward, y left, z up) when ``up_axis='y'`` (a Y-up file whose face
-    looks along +z: head (x, y, z) = file (z, x, y)), then shifted by ``offset`` (m) so the
-    roots sit on the simulator's head. ``max_strands`` keeps that many strands, evenly
-    picked through the file. Strands of zero length are dropped; if none is left, or the file
-    is corrupt, ``HairFileError`` names the file.
-    """
-    if up_axis not in ('z', 'y'):
-        raise ValueError(f"load_groom: up_axis must be 'z' or 'y', got {up_axis!r}")
-    strands = read_hair(path, scale)
-    if max_strands is not None and len(strands) > max_strands:
-        # Truncation (not rounding) keeps the picks distinct: they are >= 1 apart.
-        picks = np.linspace(0, len(strands) - 1, max(int(max_strands), 1)).astype(int)
-        strands = [strands[i] for i in picks]
-    resampled = []
-    for s in strands:
-        if np.linalg.norm(np.diff(s, axis=0), axis=1).sum() > 0.0:
-            resampled.append(resample_strand(s, m))
-    if not resampled:
-        raise HairFileError(f"hair file '{os.fspath(path)}': every strand has zero length")
-    rest = np.concatenate(resampled)
-    if up_axis == 'y':
-        # A cyclic permutation (a proper rotation): file front +z -> x, left +x -> y, up +y -> z.
-        rest = np.stack((rest[:, 2], rest[:, 0], rest[:, 1]), axis=1)
-    rest += np.asarray(offset, dtype=np.float64)
-    count = np.full(len(resampled), m, dtype=np.int32)
-    strand_offset = (np.arange(len(resampled)) * m).astype(np.int32)
-    return rest, strand_offset, count
