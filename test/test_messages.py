@@ -241,6 +241,7 @@ CASES = [
     dict(head=HEAD, max_strands=1000, previous_count=50, strands_per_marker=7),
     dict(head=None, max_strands=11, previous_count=None, strands_per_marker=4),
     dict(head=HEAD, max_strands=0, previous_count=3, strands_per_marker=5),
+    dict(head=HEAD, max_strands=1000, previous_count=50, strands_per_marker=6, lifetime=1.25),
 ]
 
 
@@ -254,7 +255,7 @@ def test_fast_marker_array_identical_to_reference(case, non_finite):
     padding = []
     fast = M._marker_array_cdr(out, STAMP, 'map', case['head'], case['max_strands'],
                                case['previous_count'], case['strands_per_marker'],
-                               M.LINE_WIDTH, padding)
+                               M.LINE_WIDTH, padding, lifetime=case.get('lifetime', 0.0))
     assert fast == M.build_marker_array_serialized(out, STAMP, 'map', **case)
     masked_equal(fast, serialize_message(reference), padding)
     obj = M.build_marker_array(out, STAMP, 'map', **case)
@@ -285,8 +286,9 @@ def test_numba_marker_bytes_equal_numpy_path(case, variant):
     args = (out, STAMP, 'map', case['head'], case['max_strands'], case['previous_count'],
             case['strands_per_marker'], M.LINE_WIDTH)
     padding, numpy_padding = [], []
-    fast = M._marker_array_cdr(*args, padding)
-    assert fast == M._marker_array_cdr_numpy(*args, numpy_padding)
+    lifetime = case.get('lifetime', 0.0)
+    fast = M._marker_array_cdr(*args, padding, lifetime=lifetime)
+    assert fast == M._marker_array_cdr_numpy(*args, numpy_padding, lifetime=lifetime)
     assert padding == numpy_padding
     assert fast == M.build_marker_array_serialized(out, STAMP, 'map', **case)
     masked_equal(fast, serialize_message(M.build_marker_array_reference(out, STAMP, 'map',
@@ -390,8 +392,19 @@ def test_delete_all_exactly_when_the_count_shrinks():
         actions = [m.action for m in msg.markers]
         assert actions.count(Marker.DELETEALL) == delete_all
         if delete_all:
-            assert actions[0] == Marker.DELETEALL and msg.markers[0].ns == ''
+            # Scoped to the strands: RViz then deletes only that namespace's markers.
+            assert actions[0] == Marker.DELETEALL and msg.markers[0].ns == 'strands'
         assert actions.count(Marker.ADD) == M.marker_count(40, max_strands, 10)
+
+
+def test_strand_markers_expire_unless_refreshed_and_the_head_stays():
+    """A reader that misses the DELETEALL (one message kept) still drops stale strands."""
+    out = make_output(n_strands=40)
+    msg = M.build_marker_array(out, STAMP, 'world', head=HEAD, strands_per_marker=10,
+                               lifetime=0.4)
+    life = {(m.ns, m.id): m.lifetime.sec + 1e-9 * m.lifetime.nanosec for m in msg.markers}
+    assert life.pop(('head', 0)) == 0.0                       # the head never expires
+    assert life and all(v == pytest.approx(0.4) for v in life.values())
 
 
 def test_drawn_strands_evenly_picked():

@@ -27,7 +27,11 @@ one allocation, no copy. :func:`build_point_cloud_reference` is the same in plai
   Ogre chain. The ids depend only on the number of strands and ``max_strands``, never on the
   geometry, so RViz updates its markers in place from frame to frame.
 * When this call has fewer markers than ``previous_count`` (see :func:`marker_count`), a
-  DELETEALL marker (ns ``''``) comes first, so RViz drops the stale ids before the new ones.
+  DELETEALL marker of ns ``'strands'`` comes first, so RViz drops the stale ids before the new
+  ones (RViz, ``MarkerCommon::processMessage``: a DELETEALL with a namespace deletes only
+  that namespace's markers). The strands markers carry ``lifetime`` (0: forever): a reader
+  that missed the DELETEALL (the topic keeps one message) still drops stale strands once they
+  are not refreshed.
 
 Non-finite input is never published (``is_dense`` is True): points with a non-finite
 position, saturation or density (or beyond float32 range) are dropped from the cloud (its
@@ -70,6 +74,7 @@ from collections import deque
 from itertools import repeat
 from typing import NamedTuple, Sequence
 
+from builtin_interfaces.msg import Duration
 import numpy as np
 from numba import njit
 from geometry_msgs.msg import Point, Pose, Quaternion, Vector3
@@ -455,7 +460,7 @@ class _CdrWriter:
 
 def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, action,
                   pose=_IDENTITY_POSE, scale=(0.0, 0.0, 0.0), color=(0.0, 0.0, 0.0, 0.0),
-                  points=None, colors=None):
+                  points=None, colors=None, lifetime=(0, 0)):
     """One visualization_msgs/Marker, fields in message order; unset fields are defaults."""
     cdr.pack('<iI', 4, sec, nanosec)                   # header.stamp
     cdr.string(frame_id)
@@ -463,7 +468,7 @@ def _write_marker(cdr, sec, nanosec, frame_id, ns, marker_id, marker_type, actio
     cdr.pack('<3i', 4, marker_id, marker_type, action)
     cdr.pack('<10d', 8, *pose, *scale)                 # pose (position, orientation), scale
     cdr.pack('<4f', 4, *color)
-    cdr.pack('<iI?', 4, 0, 0, False)                   # lifetime, frame_locked
+    cdr.pack('<iI?', 4, *lifetime, False)              # lifetime, frame_locked
     if isinstance(points, int):                        # reserved: filled in afterwards
         cdr.block(points, 24, 8)                       # geometry_msgs/Point[]: 3 float64
         cdr.block(points, 16, 4)                       # std_msgs/ColorRGBA[]: 4 float32
@@ -505,7 +510,14 @@ def _marker_tail():
 _MARKER_TAIL = _marker_tail()
 
 
-def _write_markers(cdr, stamp, frame_id, head, previous_count, line_width, vertices):
+def _duration(seconds):
+    """``builtin_interfaces/Duration`` (sec, nanosec) of ``seconds`` >= 0."""
+    nanoseconds = int(round(max(float(seconds), 0.0) * 1e9))
+    return nanoseconds // 10**9, nanoseconds % 10**9
+
+
+def _write_markers(cdr, stamp, frame_id, head, previous_count, line_width, vertices,
+                   lifetime=0.0):
     """The MarkerArray: DELETEALL if the count shrinks, the head, a LINE_LIST per vertices[k].
 
     ``vertices[k]`` is the ``(points, colors)`` of strands marker ``k`` for
@@ -516,25 +528,27 @@ def _write_markers(cdr, stamp, frame_id, head, previous_count, line_width, verti
     delete_all = previous_count is not None and count < previous_count
     cdr.pack('<I', 4, count + delete_all)
     if delete_all:
-        _write_marker(cdr, sec, nanosec, frame_id, '', 0, Marker.ARROW, Marker.DELETEALL)
+        _write_marker(cdr, sec, nanosec, frame_id, 'strands', 0, Marker.ARROW, Marker.DELETEALL)
     if head is not None:
         position, orientation, diameters = _head_pose(head)
         _write_marker(cdr, sec, nanosec, frame_id, 'head', 0, Marker.SPHERE, Marker.ADD,
                       (*position, *orientation), diameters, HEAD_RGBA)
+    life = _duration(lifetime)
     for k, (points, colors) in enumerate(vertices):
         _write_marker(cdr, sec, nanosec, frame_id, 'strands', k, Marker.LINE_LIST, Marker.ADD,
                       _IDENTITY_POSE, (line_width, 0.0, 0.0), (1.0, 1.0, 1.0, 1.0),
-                      points, colors)
+                      points, colors, life)
 
 
 def _marker_array_cdr_numpy(output, stamp, frame_id, head, max_strands, previous_count,
-                            strands_per_marker, line_width, padding=None):
+                            strands_per_marker, line_width, padding=None, lifetime=0.0):
     """The CDR bytes with NumPy gathers and a join (the reference of the numba path)."""
     ends, bounds = _line_list(output, max_strands, strands_per_marker)
     xyz, rgba, _ = _line_vertices(output, ends, reuse=True)
     cdr = _CdrWriter(padding)
     _write_markers(cdr, stamp, frame_id, head, previous_count, line_width,
-                   [(xyz[lo:hi], rgba[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])])
+                   [(xyz[lo:hi], rgba[lo:hi]) for lo, hi in zip(bounds[:-1], bounds[1:])],
+                   lifetime)
     return cdr.getvalue()
 
 
@@ -687,7 +701,7 @@ def _new_stream(size):
 
 
 def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
-                      strands_per_marker, line_width, padding=None):
+                      strands_per_marker, line_width, padding=None, lifetime=0.0):
     """The CDR bytes: small headers from Python, vertices by numba at their final offsets.
 
     ``padding`` (a list or None) collects the (offset, length) of every padding run. Equal
@@ -710,7 +724,7 @@ def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count
     per_marker = np.add.reduceat(segments, np.arange(0, len(picked), spm)) \
         if len(picked) else segments
     status, result, padding_runs = _write_stream(curves, per_marker, stamp, frame_id, head,
-                                                 previous_count, line_width, True)
+                                                 previous_count, line_width, True, lifetime)
     if status == _NOT_FINITE:
         per_marker = np.zeros(len(per_marker), np.int64)
         if not _count_segments(positions, n_points, curve_index, curve_offset, curve_count,
@@ -718,7 +732,8 @@ def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count
             status = _OUT_OF_RANGE
         else:
             status, result, padding_runs = _write_stream(
-                curves, per_marker, stamp, frame_id, head, previous_count, line_width, False)
+                curves, per_marker, stamp, frame_id, head, previous_count, line_width, False,
+                lifetime)
     if status == _OUT_OF_RANGE:
         raise IndexError('a strand curve or curve index is out of range')
     if padding is not None:
@@ -727,7 +742,7 @@ def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count
 
 
 def _write_stream(curves, per_marker, stamp, frame_id, head, previous_count, line_width,
-                  expect_finite):
+                  expect_finite, lifetime):
     """Lay out and write the CDR stream with ``per_marker`` segments per strands marker.
 
     Returns ``(status of _fill_line_vertices, bytes or None, padding runs)``.
@@ -735,7 +750,7 @@ def _write_stream(curves, per_marker, stamp, frame_id, head, previous_count, lin
     padding = []
     cdr = _CdrWriter(padding)
     _write_markers(cdr, stamp, frame_id, head, previous_count, line_width,
-                   [(2 * int(m), None) for m in per_marker])
+                   [(2 * int(m), None) for m in per_marker], lifetime)
     # A body offset p (from the end of the 4-byte encapsulation header) is stream[4 + p].
     # The points blocks start at p = 0 mod 8, the colour blocks at p = 4 mod 8 (right after
     # the count following a points block of 24 bytes per vertex), so the float64 view
@@ -766,16 +781,17 @@ def _write_stream(curves, per_marker, stamp, frame_id, head, previous_count, lin
 
 def build_marker_array_serialized(output, stamp, frame_id, head=None, max_strands=1000,
                                   previous_count=None, strands_per_marker=STRANDS_PER_MARKER,
-                                  line_width=LINE_WIDTH):
+                                  line_width=LINE_WIDTH, lifetime=0.0):
     """The hair/markers MarkerArray as serialised CDR bytes, for ``Publisher.publish(bytes)``.
 
     Byte for byte ``serialize_message`` of :func:`build_marker_array_reference` with the same
     arguments (except that padding bytes are zero here, where Fast CDR leaves them unset).
     ``head`` is a :class:`HeadShape` or None (no head marker). ``previous_count`` is the
-    :func:`marker_count` of the previous call (None: never prepend DELETEALL).
+    :func:`marker_count` of the previous call (None: never prepend DELETEALL). ``lifetime``
+    (s, 0: forever) is that of the strands markers.
     """
     return _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count,
-                             strands_per_marker, line_width)
+                             strands_per_marker, line_width, lifetime=lifetime)
 
 
 # --- hair/markers as message objects ------------------------------------------------------
@@ -804,8 +820,11 @@ def _point_objects(xyz):
 
 
 def _marker(header, ns, marker_id, marker_type, action, pose=None, scale=None, color=None,
-            points=None, colors=None):
+            points=None, colors=None, lifetime=0.0):
     marker = Marker(header=header, ns=ns, id=marker_id, type=marker_type, action=action)
+    if lifetime:
+        sec, nanosec = _duration(lifetime)
+        marker.lifetime = Duration(sec=sec, nanosec=nanosec)
     if pose is not None:
         marker.pose = pose
     if scale is not None:
@@ -829,8 +848,8 @@ def _leading_markers(stamp, frame_id, head, count, previous_count):
     """DELETEALL (when the count shrinks) and the head marker; each with its own Header."""
     markers = []
     if previous_count is not None and count < previous_count:
-        markers.append(_marker(Header(stamp=stamp, frame_id=frame_id), '', 0, Marker.ARROW,
-                               Marker.DELETEALL))
+        markers.append(_marker(Header(stamp=stamp, frame_id=frame_id), 'strands', 0,
+                               Marker.ARROW, Marker.DELETEALL))
     if head is not None:
         markers.append(_head_marker(Header(stamp=stamp, frame_id=frame_id), head))
     return markers
@@ -838,7 +857,7 @@ def _leading_markers(stamp, frame_id, head, count, previous_count):
 
 def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
                        previous_count=None, strands_per_marker=STRANDS_PER_MARKER,
-                       line_width=LINE_WIDTH):
+                       line_width=LINE_WIDTH, lifetime=0.0):
     """The hair/markers MarkerArray as a message object (arguments as the serialised form).
 
     Equal to :func:`build_marker_array_reference`, about 10x faster. Vertices of equal colour
@@ -855,7 +874,7 @@ def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
         lo, hi = bounds[k], bounds[k + 1]
         markers.append(_marker(Header(stamp=stamp, frame_id=frame_id), 'strands', k,
                                Marker.LINE_LIST, Marker.ADD, None, (line_width, 0.0, 0.0),
-                               (1.0, 1.0, 1.0, 1.0), points[lo:hi], colors[lo:hi]))
+                               (1.0, 1.0, 1.0, 1.0), points[lo:hi], colors[lo:hi], lifetime))
     return MarkerArray(markers=markers)
 
 
@@ -870,7 +889,7 @@ def _reference_colour(saturation):
 
 def build_marker_array_reference(output, stamp, frame_id, head=None, max_strands=1000,
                                  previous_count=None, strands_per_marker=STRANDS_PER_MARKER,
-                                 line_width=LINE_WIDTH):
+                                 line_width=LINE_WIDTH, lifetime=0.0):
     """The obvious slow MarkerArray: Python loops, one Point and ColorRGBA per vertex.
 
     For tests and the benchmark: defines what the fast builders must produce.
@@ -896,5 +915,5 @@ def build_marker_array_reference(output, stamp, frame_id, head=None, max_strands
                     colors.append(_reference_colour(output.saturation[v]))
         markers.append(_marker(Header(stamp=stamp, frame_id=frame_id), 'strands', k,
                                Marker.LINE_LIST, Marker.ADD, None, (line_width, 0.0, 0.0),
-                               (1.0, 1.0, 1.0, 1.0), points, colors))
+                               (1.0, 1.0, 1.0, 1.0), points, colors, lifetime))
     return MarkerArray(markers=markers)
