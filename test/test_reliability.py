@@ -43,8 +43,11 @@ pytestmark = pytest.mark.ros
 RERUN = str(pathlib.Path(sys.executable).with_name('rerun'))
 RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 M = 12                                      # particles per strand of the small scenes
+# A step simulates at most one period (max_step): these scenes test inputs and faults, and a
+# busy machine must not make their steps longer.
 SMALL = {'groom.strands': 60, 'groom.particles_per_strand': M, 'rate_hz': 60.0,
-         'markers.decimation': 0, 'diagnostics.period': 0.2, 'rerun.mode': 'none'}
+         'max_step': 1 / 60, 'markers.decimation': 0, 'diagnostics.period': 0.2,
+         'rerun.mode': 'none'}
 
 
 # --- helpers -----------------------------------------------------------------------------------
@@ -485,7 +488,8 @@ def cloud_is_finite(pts):
 
 def test_poisoned_particles_reset_their_strand_and_nothing_non_finite_is_published(
         context, capfd):
-    node = make_node(context, **{'wetness.initial': 0.8, 'rate_hz': 100.0})
+    # One step of at most one period (the step simulates the time since the last one).
+    node = make_node(context, **{'wetness.initial': 0.8, 'rate_hz': 100.0, 'max_step': 0.01})
     listener = Listener(context)
     try:
         assert spin_node(node, listener, until=lambda: len(listener.clouds) >= 5)
@@ -530,8 +534,8 @@ def test_a_non_finite_output_is_never_published(context):
         assert spin_node(node, listener, until=lambda: len(listener.clouds) >= 3)
         step = node.sim.step
 
-        def broken_step(dt):      # a fault the guard does not know about, after the guard
-            step(dt)
+        def broken_step(dt, substeps):   # a fault the guard does not know about, after it
+            step(dt, substeps)
             node.sim.output.density[3] = np.nan
         node.sim.step = broken_step
         received = len(listener.clouds)
@@ -618,7 +622,7 @@ STARTUP_CASES = {
                    ["'cohesion.kernel'", "'cubic'", 'one of shifted, remapped, literal']),
     'yaml_bool_for_a_string': ({'frame_id': 'yes'},
                                ["'frame_id'", 'bool True', 'quote the string', 'string']),
-    'no_hair_file': ({'groom.kind': 'file'}, ["'groom.file'", 'must name a .hair file']),
+    'no_hair_file': ({'groom.kind': 'file'}, ["'groom.file'", 'must name a .hair or USD file']),
     'missing_hair_file': ({'groom.kind': 'file', 'groom.file': '{dir}/missing.hair'},
                           ["'groom.file'", 'missing.hair', 'cannot read']),
     'truncated_hair_file': ({'groom.kind': 'file', 'groom.file': '{dir}/truncated.hair'},

@@ -32,11 +32,15 @@ ENDPOINTS = (
              '(uint32), refined (uint8), rgb'),
     Endpoint(MARKERS, 'publication', 'visualization_msgs/msg/MarkerArray', 'reliable, depth 1',
              "ns `strands`: LINE_LIST markers of 100 strands each coloured by saturation per "
-             "vertex; ns `head`: the head ellipsoid; DELETEALL first when the count shrinks"),
+             "vertex, expiring after 4 publish periods (1 s at least) unless refreshed; ns "
+             "`head`: the head ellipsoid; a DELETEALL of ns `strands` first when their count "
+             "shrinks"),
     Endpoint(DIAGNOSTICS, 'publication', 'diagnostic_msgs/msg/DiagnosticArray',
              'reliable, depth 10',
-             'about once a second: step time per stage, rate, particle and refined counts, '
-             'rejected inputs, strand resets, mean saturation, drips'),
+             'every diagnostics.period (1 s), also during a longer step; status name '
+             '`<node\'s full name>: wet hair simulation`: step time per stage, rate, simulated '
+             'time per wall second, particle and refined counts, rejected inputs, strand '
+             'resets, mean saturation, drips'),
     Endpoint(RESET, 'service', 'std_srvs/srv/Trigger', 'services default',
              'strands back to the rest pose at the current head pose'),
 )

@@ -6,6 +6,7 @@ Every input is validated here; what is rejected is counted in the diagnostics an
 about (throttled). Nothing non-finite is ever published.
 """
 
+import collections
 import contextlib
 import math
 import os
@@ -21,7 +22,8 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -39,12 +41,14 @@ from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim import placement as placing
 from wethair_ros.sim.groom import from_params as groom_from_params, is_file as groom_is_file
-from wethair_ros.sim.head import checked_pose, PoseError
+from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
 from wethair_ros.sim.simulator import compile_kernels, HairSimulator
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
+MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
+MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
 NODE_LEVEL = ('rate_hz', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.')
 
 
@@ -66,6 +70,9 @@ class WetHairNode(Node):
         self._warned = {}               # kind of warning -> (time shown, how many not shown)
         self._pending_pose = None       # latest accepted (position, quaternion, stamp)
         self._pose_fresh = False        # a pose arrived since the last step
+        self._poses = PoseTrack()       # accepted poses by time (s), for the substeps' path
+        # Poses arrive on their own thread (callback group), also while a long step runs.
+        self._lock = threading.Lock()
         self._last_pose_stamp = None
         self._teleport_pending = False
         self._received = {'poses': 0, 'wetness': 0}
@@ -94,7 +101,8 @@ class WetHairNode(Node):
         self.markers_pub = self.create_publisher(MarkerArray, 'hair/markers', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(PoseStamped, 'head_pose', self._on_pose,
-                                 qos_profile_sensor_data)
+                                 qos_profile_sensor_data,
+                                 callback_group=MutuallyExclusiveCallbackGroup())
         reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(Float32, 'wetness', self._on_wetness, reliable)
         self.create_service(Trigger, '~/reset', self._on_reset)
@@ -105,10 +113,14 @@ class WetHairNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._step_timer = None
         self._start_step_timer()
-        self._diag_timer = self.create_timer(self.config['diagnostics.period'],
-                                             self._publish_diagnostics, clock=self._wall)
+        # Diagnostics in their own callback group: on time even while one step takes longer.
+        self._diag_group = MutuallyExclusiveCallbackGroup()
+        self._diag_timer = self._create_diag_timer()
         self._previous_markers = None
-        self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
+        self._marker_times = collections.deque(maxlen=2)   # when the last markers went out
+        self._stats = self.sim.stats()      # of the last finished step, for the diagnostics
+        self._window = new_window()
+        self._last_tick = time.monotonic()
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
         self.total_step_ms = 0.0
@@ -218,6 +230,10 @@ class WetHairNode(Node):
         self._step_timer = self.create_timer(1.0 / self.config['rate_hz'], self._tick,
                                              clock=self._wall)
 
+    def _create_diag_timer(self):
+        return self.create_timer(self.config['diagnostics.period'], self._publish_diagnostics,
+                                 clock=self._wall, callback_group=self._diag_group)
+
     def _check_threads(self):
         requested = self.config['threads']
         if requested > self.sim.threads:
@@ -242,7 +258,8 @@ class WetHairNode(Node):
         self.get_logger().warn(text)
 
     def _on_pose(self, msg):
-        self._received['poses'] += 1
+        with self._lock:
+            self._received['poses'] += 1
         c = self.config
         frame = msg.header.frame_id
         if c['pose.check_frame'] and frame and frame != c['frame_id']:
@@ -261,12 +278,18 @@ class WetHairNode(Node):
         stamp = Time.from_msg(msg.header.stamp, clock_type=self.get_clock().clock_type)
         if stamp.nanoseconds > 0 and not self._stamp_ok(stamp):
             return
-        if (c['pose.teleport_distance'] > 0.0
-                and np.linalg.norm(position - self._last_position) > c['pose.teleport_distance']):
-            self._teleport_pending = True
+        jump = (c['pose.teleport_distance'] > 0.0 and np.linalg.norm(
+            position - self._last_position) > c['pose.teleport_distance'])
         self._last_position = position
-        self._pending_pose = (position, quat, stamp)
-        self._pose_fresh = True
+        # On the node's clock: the stamp, or (unstamped) when it came.
+        t = (stamp if stamp.nanoseconds > 0 else self.get_clock().now()).nanoseconds * 1e-9
+        with self._lock:
+            self._teleport_pending |= jump
+            if jump:
+                self._poses.clear()
+            self._poses.add(t, position, quat)
+            self._pending_pose = (position, quat, stamp)
+            self._pose_fresh = True
 
     def _stamp_ok(self, stamp):
         """Refuse a stamp far in the future, or older than the last pose's.
@@ -296,7 +319,8 @@ class WetHairNode(Node):
         return True
 
     def _on_wetness(self, msg):
-        self._received['wetness'] += 1
+        with self._lock:
+            self._received['wetness'] += 1
         value = float(msg.data)
         if not math.isfinite(value):
             self.rejected['wetness_non_finite'] += 1
@@ -348,35 +372,64 @@ class WetHairNode(Node):
             self.rerun.max_strands = self.config['rerun.max_strands']
         if 'diagnostics.period' in changes:
             self.destroy_timer(self._diag_timer)
-            self._diag_timer = self.create_timer(self.config['diagnostics.period'],
-                                                 self._publish_diagnostics, clock=self._wall)
+            self._diag_timer = self._create_diag_timer()
 
     # --- the step -----------------------------------------------------------------------------
     def _tick(self):
-        dt = 1.0 / self.config['rate_hz']
-        if self._pending_pose is not None:
-            position, quat, stamp = self._pending_pose
-            self.sim.set_head_pose(position, quat)
-            if self._pose_fresh and stamp.nanoseconds > 0:
-                age = (self.get_clock().now() - stamp).nanoseconds * 1e-9
-                self._max_pose_age = max(self._max_pose_age, age)
-            self._pose_fresh = False
-            if self._teleport_pending:
-                self._teleport_pending = False
-                self.teleports += 1
-                self.sim.reset()
-                self._warn('teleport', 'head_pose jumped further than pose.teleport_distance: '
-                           'strands reset at the new pose')
+        """One step: the real time since the last one, capped at ``max_step``."""
+        now = time.monotonic()
+        wall, self._last_tick = now - self._last_tick, now
+        dt = min(max(wall, 1e-6), self.config['max_step'])
+        # Substeps no longer than the nominal one, 1 / (rate_hz x substeps): stable (README).
+        nominal = 1.0 / (self.config['rate_hz'] * self.config['substeps'])
+        substeps = max(1, math.ceil(dt / nominal - 1e-9))
+        self._follow_poses(dt, wall, substeps)
         resets = self.sim.strand_resets
-        self.sim.step(dt)
+        self.sim.step(dt, substeps)
         if self.sim.strand_resets > resets:
             self._warn('strand_reset', f'{self.sim.strand_resets - resets} strand(s) reset to '
                        'the rest pose: a particle was not finite or faster than '
                        f"dynamics.max_speed = {self.config['dynamics.max_speed']:g} m/s")
         self.total_step_ms += self.sim.step_ms
-        self._window['steps'] += 1
-        self._window['step_ms'] += self.sim.step_ms
+        stats = self.sim.stats()
+        with self._lock:
+            self._stats = stats
+            self._window['steps'] += 1
+            self._window['step_ms'] += self.sim.step_ms
+            self._window['simulated'] += dt
         self._publish(self.sim.steps)
+
+    def _follow_poses(self, dt, wall, substeps):
+        """The head's path over this step: the stamped poses of the last ``dt`` seconds.
+
+        A step that simulates less than the time since the last one (``max_step``) first
+        carries the hair with the head to where the simulated interval begins.
+        """
+        with self._lock:
+            if self._pending_pose is None:
+                return
+            position, quat, stamp = self._pending_pose
+            fresh, self._pose_fresh = self._pose_fresh, False
+            teleport, self._teleport_pending = self._teleport_pending, False
+            end = self.get_clock().now().nanoseconds * 1e-9
+            if teleport:
+                self._poses.clear(keep_last=True)
+            times = end - dt + dt * np.arange(1, substeps + 1) / substeps
+            path = [self._poses.at(t) for t in times]
+            start = self._poses.at(end - dt)
+            self._poses.forget_before(end - dt)
+        if fresh and stamp.nanoseconds > 0:
+            age = (self.get_clock().now() - stamp).nanoseconds * 1e-9
+            self._max_pose_age = max(self._max_pose_age, age)
+        if teleport:
+            self.teleports += 1
+            self.sim.set_head_pose(position, quat)
+            self.sim.reset()
+            self._warn('teleport', 'head_pose jumped further than pose.teleport_distance: '
+                       'strands reset at the new pose')
+        elif wall > dt:
+            self.sim.carry_to(*start)
+        self.sim.set_head_path(*zip(*path))
 
     def _publish(self, step):
         c, out = self.config, self.sim.output
@@ -397,7 +450,7 @@ class WetHairNode(Node):
             # publish, its CDR bytes ~1 ms (messages.py; a test proves them identical).
             self.markers_pub.publish(build_marker_array_serialized(
                 out, stamp, frame, head=head, max_strands=c['markers.max_strands'],
-                previous_count=self._previous_markers))
+                previous_count=self._previous_markers, lifetime=self._marker_lifetime()))
             self._previous_markers = marker_count(self.sim.state.n_strands,
                                                   c['markers.max_strands'])
             self._first_published()
@@ -406,32 +459,49 @@ class WetHairNode(Node):
                                  self.sim.head.position, self.sim.head.quaternion, out,
                                  self.sim.stats())
 
+    def _marker_lifetime(self):
+        """Lifetime (s) of the strands markers about to go out.
+
+        A few publish periods (the nominal or the last one, whichever is longer), at least
+        ``MARKER_LIFETIME_MIN``: a reader that missed a DELETEALL drops stale strands by
+        itself, and a slow node's strands do not blink.
+        """
+        now = time.monotonic()
+        self._marker_times.append(now)
+        period = self.config['markers.decimation'] / self.config['rate_hz']
+        if len(self._marker_times) == 2:
+            period = max(period, self._marker_times[1] - self._marker_times[0])
+        return max(MARKER_LIFETIME_MIN, MARKER_LIFETIME_PERIODS * period)
+
     def _first_published(self):
         if self.first_publish_time is None:
             self.first_publish_time = time.monotonic()
 
     def _publish_diagnostics(self):
-        w = self._window
+        with self._lock:
+            w, self._window = self._window, new_window()
+            received, self._received = self._received, {'poses': 0, 'wetness': 0}
+            pose_age, self._max_pose_age = self._max_pose_age, 0.0
+            stats = self._stats
         elapsed = max(time.monotonic() - w['t0'], 1e-9)
         rate = w['steps'] / elapsed
         mean_ms = w['step_ms'] / w['steps'] if w['steps'] else 0.0
-        self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
         self._windows += 1
-        received, self._received = self._received, {'poses': 0, 'wetness': 0}
-        pose_age, self._max_pose_age = self._max_pose_age, 0.0
-        stats = self.sim.stats()
         rate_hz = self.config['rate_hz']
         period_ms = 1e3 / rate_hz
-        status = DiagnosticStatus(name=f'{self.get_name()}: wet hair simulation',
+        # The fully qualified name: namespaced instances must not merge in an aggregator.
+        status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: wet hair simulation',
                                   hardware_id=self.get_fully_qualified_name())
         # A step longer than the period, or (after the start-up period) too few steps: the
         # machine is too slow or too busy for this scene at this rate.
         slow = mean_ms > period_ms or (
             self._windows > 1 and rate < (1.0 - RATE_TOLERANCE) * rate_hz)
+        ratio = w['simulated'] / elapsed
         if slow:
             self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '
-                       f'{mean_ms:.1f} ms of its {period_ms:.1f}): fewer groom.strands or '
-                       'substeps, a lower rate_hz, or more free cores would hold it')
+                       f'{mean_ms:.1f} ms of its {period_ms:.1f}; simulated {ratio:.2f} s per '
+                       's): fewer groom.strands or substeps, a lower rate_hz, or more free '
+                       'cores would hold it')
         faults = self.sim.strand_resets + self.unpublished_non_finite
         if faults > self._faults_reported:
             # Faults in this period only (the counters below keep the totals); before slowness.
@@ -442,6 +512,7 @@ class WetHairNode(Node):
             status.level, status.message = DiagnosticStatus.OK, 'running'
         self._faults_reported = faults
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': rate_hz,
+                  'sim_time_ratio': ratio,
                   'threads': self.sim.threads,
                   'particles': stats['particles'], 'guides': stats['guides'],
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
@@ -478,6 +549,11 @@ class WetHairNode(Node):
     def close(self):
         """Flush the Rerun sink (safe to call twice)."""
         self.rerun.close()
+
+
+def new_window():
+    """Counters of one diagnostics period."""
+    return {'steps': 0, 'step_ms': 0.0, 'simulated': 0.0, 't0': time.monotonic()}
 
 
 def _allowed(param):
@@ -572,10 +648,11 @@ def _spin_until_stopped(node):
     done-callback to the future that is never removed, one per callback run. Under 1 kHz poses
     that leaked ~100 kB/s (found by scripts/soak.py: +15 % resident memory in 5 minutes).
     """
-    executor = SingleThreadedExecutor()
+    # Three threads: the step (with wetness, reset and parameters), head poses, diagnostics.
+    executor = MultiThreadedExecutor(num_threads=3, context=node.context)
     executor.add_node(node)
     try:
-        while not node.finished.done() and rclpy.ok():
+        while not node.finished.done() and rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.1)
     finally:
         executor.remove_node(node)

@@ -5,6 +5,9 @@ frame, plus the hair radius). Poses are validated here so that nothing non-finit
 the kernels.
 """
 
+import bisect
+from collections import deque
+
 import numpy as np
 
 from .transforms import quat_normalize, quat_slerp, quat_to_matrix
@@ -39,6 +42,7 @@ class Head:
         self.quaternion = np.array([0.0, 0.0, 0.0, 1.0])
         self.target_position = self.position.copy()
         self.target_quaternion = self.quaternion.copy()
+        self.path = None      # poses at the end of each substep of the next step, or None
 
     def set_target(self, position, quaternion):
         """Pose the head reaches at the end of the next step (validated)."""
@@ -49,18 +53,37 @@ class Head:
         self.position = self.target_position.copy()
         self.quaternion = self.target_quaternion.copy()
 
+    def set_path(self, positions, quaternions):
+        """Poses the head passes at the end of each substep of the next step (validated).
+
+        The last one becomes the target; the path is used once, by the next step.
+        """
+        path = [checked_pose(p, q) for p, q in zip(positions, quaternions)]
+        if not path:
+            raise PoseError('an empty head path')
+        self.target_position, self.target_quaternion = path[-1]
+        self.path = path
+
     def substep_poses(self, substeps):
         """Yield ``(rot_prev, trans_prev, rot, trans)`` for each substep.
 
-        The poses interpolate from the current pose to the target (lerp + slerp); afterwards
-        the target is the current pose.
+        The poses follow the path (``set_path``, one pose per substep) or else interpolate from
+        the current pose to the target (lerp + slerp); afterwards the target is the current
+        pose.
         """
+        path, self.path = self.path, None
+        if path is not None and len(path) != substeps:
+            raise ValueError(f'the head path has {len(path)} poses for {substeps} substeps')
         prev_rot = quat_to_matrix(self.quaternion)
         prev_trans = self.position.copy()
         for k in range(1, substeps + 1):
-            t = k / substeps
-            trans = (1.0 - t) * self.position + t * self.target_position
-            rot = quat_to_matrix(quat_slerp(self.quaternion, self.target_quaternion, t))
+            if path is not None:
+                trans, quat = path[k - 1]
+            else:
+                t = k / substeps
+                trans = (1.0 - t) * self.position + t * self.target_position
+                quat = quat_slerp(self.quaternion, self.target_quaternion, t)
+            rot = quat_to_matrix(quat)
             yield prev_rot, prev_trans, rot, trans
             prev_rot, prev_trans = rot, trans
         self.jump_to_target()
@@ -72,3 +95,56 @@ class Head:
     def to_world(self, local):
         """Head-frame points ``(n, 3)`` in the world under the current pose."""
         return local @ self.matrix().T + self.position
+
+
+class PoseTrack:
+    """Stamped head poses, for the pose at any time between them (lerp + slerp).
+
+    Before the first pose the first holds, after the last the last (no extrapolation). Keeps at
+    most ``capacity`` poses; ``forget_before(t)`` drops those no longer needed from ``t`` on.
+    """
+
+    def __init__(self, capacity=4096):
+        self.times = deque(maxlen=capacity)
+        self.poses = deque(maxlen=capacity)
+
+    def __len__(self):
+        return len(self.times)
+
+    def add(self, t, position, quaternion):
+        """A pose at time ``t`` (s); one older than the last replaces the track."""
+        if self.times and t < self.times[-1]:
+            self.clear()
+        self.times.append(float(t))
+        self.poses.append((np.asarray(position, dtype=np.float64),
+                           np.asarray(quaternion, dtype=np.float64)))
+
+    def clear(self, keep_last=False):
+        """Forget every pose (but the newest with ``keep_last``)."""
+        last = (self.times[-1], self.poses[-1]) if keep_last and self.times else None
+        self.times.clear()
+        self.poses.clear()
+        if last is not None:
+            self.times.append(last[0])
+            self.poses.append(last[1])
+
+    def at(self, t):
+        """``(position, quaternion)`` at time ``t``; raises ``IndexError`` when empty."""
+        times = self.times
+        if not times:
+            raise IndexError('no pose yet')
+        k = bisect.bisect_right(times, t)
+        if k == 0:
+            return self.poses[0]
+        if k == len(times):
+            return self.poses[-1]
+        t0, t1 = times[k - 1], times[k]
+        (p0, q0), (p1, q1) = self.poses[k - 1], self.poses[k]
+        u = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+        return (1.0 - u) * p0 + u * p1, quat_slerp(q0, q1, u)
+
+    def forget_before(self, t):
+        """Drop poses older than the last one at or before ``t`` (they are not needed)."""
+        while len(self.times) > 1 and self.times[1] <= t:
+            self.times.popleft()
+            self.poses.popleft()

@@ -78,6 +78,28 @@ class HairSimulator:
         """Pose the head reaches at the end of the next step; raises ``PoseError`` if unusable."""
         self.head.set_target(position, quaternion)
 
+    def set_head_path(self, positions, quaternions):
+        """Poses the head passes at the end of each substep of the next step (one per substep).
+
+        The next ``step`` then takes as many substeps as there are poses. Raises ``PoseError``
+        for an unusable pose.
+        """
+        self.head.set_path(positions, quaternions)
+
+    def carry_to(self, position, quaternion):
+        """Move the head to a pose at once, the hair with it as one rigid body.
+
+        For time that the simulation skips (a machine that cannot keep up): the hair keeps its
+        shape in the head frame instead of being whipped by a head that jumps.
+        """
+        old_rot, old_position = self.head.matrix(), self.head.position.copy()
+        self.head.set_target(position, quaternion)
+        self.head.jump_to_target()
+        turn = self.head.matrix() @ old_rot.T
+        st = self.state
+        st.x[:] = (st.x - old_position) @ turn.T + self.head.position
+        st.v[:] = st.v @ turn.T
+
     def set_wetness(self, value):
         """Wetness target in [0, 1]; raises ``ValueError`` otherwise."""
         value = float(value)
@@ -133,10 +155,20 @@ class HairSimulator:
         self.sampler.reset()
         self._refine()
 
-    def step(self, dt):
-        """Advance by ``dt`` seconds, moving the head from its pose to the target pose."""
+    def step(self, dt, substeps=None):
+        """Advance by ``dt`` seconds in ``substeps`` DFTL substeps, moving the head.
+
+        The head moves from its pose to the target pose, or along the path of
+        ``set_head_path``, whose length is then the substep count. ``substeps`` defaults to
+        the path's length, else to the ``substeps`` parameter.
+        """
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f'dt must be positive and finite, got {dt}')
+        if substeps is None:
+            substeps = len(self.head.path) if self.head.path else self.params['substeps']
+        if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
+            raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
+        self._substeps = int(substeps)
         with self._threads():
             self._step(dt)
 
@@ -194,7 +226,7 @@ class HairSimulator:
     def _dynamics(self, dt):
         """DFTL substeps (METHOD.md §1) with the head moving from its pose to the target."""
         p, st = self.params, self.state
-        substeps = p['substeps']
+        substeps = self._substeps
         h = dt / substeps
         separate = p['collision.strands']
         # Wet hair is stiffer and more damped (METHOD.md §4), smoothly with saturation.
