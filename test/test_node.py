@@ -1,5 +1,6 @@
 """The node over real DDS: a probe node in this process talks to the node in another."""
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
@@ -193,6 +194,13 @@ def test_two_namespaced_instances_stay_apart(probe):
             return decode_point_cloud(ca.msg)['x'][0] > 0.5
         assert probe.spin_until(moved)
         assert decode_point_cloud(cb.msg)['x'][0] < 0.5
+        # Both report on the one /diagnostics, under names an aggregator keeps apart.
+        names = set()
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: names.update(
+            s.name for s in msg.status if s.hardware_id.startswith('/robot')), 10)
+        assert probe.spin_until(lambda: len(names) >= 2, timeout=30.0)
+        assert names == {'/robot1/wethair: wet hair simulation',
+                         '/robot2/wethair: wet hair simulation'}
     finally:
         assert a.stop() == 0
         assert b.stop() == 0

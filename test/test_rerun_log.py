@@ -17,8 +17,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wethair_ros.rerun_log import (BAND_COLOURS, COLOUR_LEVELS, RerunLogger, colour_runs,
-                                   pick_strands, wetness_colours)
+from wethair_ros.rerun_log import (BAND_COLOURS, camera, COLOUR_LEVELS, RerunLogger,
+                                   colour_runs, pick_strands, wetness_colours)
 from wethair_ros.sim.output import HairOutput
 
 REPO = Path(__file__).resolve().parents[1]
@@ -378,6 +378,36 @@ def test_max_strands_logs_only_the_picked_strands(tmp_path, groom):
     # The full-groom counts still go to the statistics.
     total = scalars(entities['/stats/particles/total']['temporal'])
     assert total.tolist() == [groom.count]
+
+
+def test_a_file_written_aside_takes_its_place_only_when_committed(tmp_path, groom):
+    """A start that fails leaves the recording at ``path`` as it was; one that runs replaces it."""
+    path = tmp_path / 'wethair.rrd'
+    path.write_bytes(b'an earlier recording')
+    failed = RerunLogger('file', path=str(path), decimation=1, aside=True)
+    assert failed.log_frame(*frame_args(0, groom))
+    failed.close(discard=True)
+    assert path.read_bytes() == b'an earlier recording'
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['wethair.rrd']    # no .part left
+    running = RerunLogger('file', path=str(path), decimation=1, aside=True)
+    assert path.read_bytes() == b'an earlier recording'
+    running.commit()                            # the node runs: the recording takes the path
+    assert running.log_frame(*frame_args(1, groom))
+    running.close()
+    assert rerun_verify(path).returncode == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['wethair.rrd']
+
+
+def test_the_camera_frames_the_groom_box_not_just_the_head():
+    """A 2 m groom beside a 0.1 m head: the camera looks at the box's centre from far enough."""
+    lo, hi = np.array([-0.1, -0.1, -0.1]), np.array([1.9, 0.3, 0.4])
+    eye, target = camera(0.1, bounds=(lo, hi))
+    np.testing.assert_allclose(target, 0.5 * (lo + hi))
+    half_diagonal = 0.5 * np.linalg.norm(hi - lo)
+    assert np.linalg.norm(eye - target) >= 2.0 * half_diagonal      # the box fits the view
+    assert np.all(np.abs(eye - target) > 0.1 * half_diagonal)       # an oblique view
+    head_eye, head_target = camera(0.1)
+    assert np.linalg.norm(head_eye - head_target) < 0.6               # without a box: the head
 
 
 @pytest.mark.parametrize('bad_path', ['/proc/forbidden/x.rrd', 'DIRECTORY'])
