@@ -20,3 +20,13 @@ def small_scalp():
     """Parameters of a small scalp groom that still covers the head."""
     return {'groom.kind': 'scalp', 'groom.strands': 120, 'groom.particles_per_strand': 16,
             'adaptive.enabled': False, 'rerun.mode': 'none'}
+
+
+@pytest.fixture
+def context(request):
+    """An rclpy context of its own, on the test module's ``CONTEXT_DOMAIN``; shut down after."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=getattr(request.module, 'CONTEXT_DOMAIN', 90))
+    yield ctx
+    rclpy.shutdown(context=ctx)

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-import rclpy
 from rclpy.parameter import Parameter
 
 from groom_files import fringe_groom, straight_groom, straight_strands
@@ -11,14 +10,7 @@ from wethair_ros.sim.hairfile import write_hair
 from wethair_ros.sim.usdfile import write_usd_curves
 
 pytestmark = pytest.mark.ros
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=94)
-    yield ctx
-    rclpy.shutdown(context=ctx)
+CONTEXT_DOMAIN = 94
 
 
 def start(context, **params):

@@ -11,7 +11,6 @@ import types
 
 import numpy as np
 import pytest
-import rclpy
 from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.time import Time
@@ -21,6 +20,7 @@ from wethair_ros.interface import diagnostic_values
 from wethair_ros.sim.transforms import quat_angle, quat_from_axis_angle, quat_to_matrix
 
 pytestmark = pytest.mark.ros
+CONTEXT_DOMAIN = 93
 SCENE = {'groom.strands': 80, 'groom.particles_per_strand': 16, 'rate_hz': 30.0,
          'substeps': 2, 'markers.decimation': 0, 'points.decimation': 0, 'rerun.mode': 'none',
          'use_sim_time': True}
@@ -57,14 +57,6 @@ class FakeClock:
     def set(self, t):
         self.t = t
         self.node.get_clock().set_ros_time_override(Time(nanoseconds=int(round(t * 1e9))))
-
-
-@pytest.fixture
-def context():
-    ctx = rclpy.Context()
-    rclpy.init(context=ctx, domain_id=93)
-    yield ctx
-    rclpy.shutdown(context=ctx)
 
 
 def run(context, monkeypatch, step_period, seconds=4.0, **params):
