@@ -655,7 +655,12 @@ def _spin_until_stopped(node):
         while not node.finished.done() and rclpy.ok(context=node.context):
             executor.spin_once(timeout_sec=0.1)
     finally:
-        executor.remove_node(node)
+        # rclpy 7.1's MultiThreadedExecutor.shutdown does not wait for the callbacks in flight
+        # (a step, a pose), and destroys the guard condition they trigger when they end: wait
+        # for its thread pool first, so they end before that and before the node closes.
+        pool = getattr(executor, '_executor', None)
+        if pool is not None:
+            pool.shutdown(wait=True)
         executor.shutdown()
 
 
