@@ -49,7 +49,8 @@ WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
-NODE_LEVEL = ('rate_hz', 'max_step', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.')
+NODE_LEVEL = ('rate_hz', 'max_step', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.',
+              'rerun.')
 
 
 class ConfigError(ValueError):
