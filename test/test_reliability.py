@@ -29,13 +29,13 @@ from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Float32
 
+from groom_files import straight_groom
 from ros_helpers import NodeProcess, Probe, REPO
 from wethair_ros import node as node_module, parameters
 from wethair_ros.interface import diagnostic_values
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.node import WetHairNode
 from wethair_ros.processes import child_env
-from wethair_ros.sim.hairfile import write_hair
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
 
@@ -320,9 +320,11 @@ def test_run_time_parameter_changes_are_refused_with_the_reason(node, probe):
 def test_a_rate_the_machine_cannot_hold_is_reported_and_warned_about(node, probe):
     diag = Diagnostics(probe)
     start = len(node.output())
-    # 60 x 12 at 60 Hz holds its rate (a moment's hiccup of a shared machine may not).
-    assert probe.spin_until(lambda: diag.level == DiagnosticStatus.OK, timeout=10.0)
-    assert diag.message == 'running' and diag['steps_per_second'] >= 0.95 * SMALL['rate_hz']
+    # 60 x 12 at 60 Hz holds its rate (a moment's hiccup of a shared machine may not; the
+    # first period, with the start-up in it, is OK whatever its rate).
+    assert probe.spin_until(lambda: diag.level == DiagnosticStatus.OK and diag[
+        'steps_per_second'] >= 0.95 * SMALL['rate_hz'], timeout=10.0)
+    assert diag.message == 'running'
     # 1 kHz: 1 ms for a step, its messages and the executor (this machine makes some 220).
     assert set_param(probe, 'rate_hz', 1000.0, ParameterType.PARAMETER_DOUBLE).successful
     try:
@@ -580,11 +582,7 @@ STARTUP_DOMAIN = 83
 
 
 def hair_files(directory):
-    strands = [np.column_stack([np.zeros(20), np.zeros(20), -np.linspace(0, 0.2, 20)])
-               + [0.1 * np.cos(a), 0.1 * np.sin(a), 0.0]
-               for a in np.linspace(0, 2 * np.pi, 30, endpoint=False)]
-    good = directory / 'good.hair'
-    write_hair(good, strands)
+    good = straight_groom(directory / 'good.hair', 30)     # roots on a head, as published
     data = good.read_bytes()
     (directory / 'truncated.hair').write_bytes(data[:len(data) // 2])
     (directory / 'corrupt.hair').write_bytes(b'JUNK' + data[4:])
@@ -646,7 +644,8 @@ def test_the_executable_exits_2_on_a_bad_file_and_starts_on_a_good_one(hair_dir)
     """``main``: one fatal line, no traceback, exit 2; a good .hair file runs and exits 0."""
     cases = {'wrong_type': STARTUP_CASES['wrong_type'][0],
              'corrupt_hair_file': STARTUP_CASES['corrupt_hair_file'][0],
-             'good_hair_file': {'groom.kind': 'file', 'groom.file': '{dir}/good.hair'}}
+             'good_hair_file': {'groom.kind': 'file', 'groom.file': '{dir}/good.hair',
+                                'groom.segment_length': 0.0}}
     procs = {}
     for case, values in cases.items():           # all at once: start-up is mostly imports
         config = params_file(hair_dir, case, values)

@@ -74,6 +74,11 @@ class WetHairNode(Node):
         self._poses = PoseTrack()       # accepted poses by time (s), for the substeps' path
         # Poses arrive on their own thread (callback group), also while a long step runs.
         self._lock = threading.Lock()
+        # The step has a callback group of its own (its timer is always ready on a machine that
+        # cannot hold rate_hz, and would starve anything sharing its group); parameters and
+        # the reset service wait for the step to end on this lock instead.
+        self._sim_lock = threading.Lock()
+        self._step_group = MutuallyExclusiveCallbackGroup()
         self._last_pose_stamp = None
         self._teleport_pending = False
         self._received = {'poses': 0, 'wetness': 0}
@@ -229,7 +234,7 @@ class WetHairNode(Node):
         if self._step_timer is not None:
             self.destroy_timer(self._step_timer)
         self._step_timer = self.create_timer(1.0 / self.config['rate_hz'], self._tick,
-                                             clock=self._wall)
+                                             clock=self._wall, callback_group=self._step_group)
 
     def _create_diag_timer(self):
         return self.create_timer(self.config['diagnostics.period'], self._publish_diagnostics,
@@ -334,7 +339,8 @@ class WetHairNode(Node):
         self.sim.set_wetness(value)
 
     def _on_reset(self, request, response):
-        self.sim.reset()
+        with self._sim_lock:
+            self.sim.reset()
         response.success = True
         response.message = f'{self.sim.state.n_strands} strands reset to the rest pose'
         self.get_logger().info(response.message)
@@ -357,7 +363,10 @@ class WetHairNode(Node):
         return SetParametersResult(successful=True)
 
     def _apply_parameters(self, params):
-        changes = {p.name: p.value for p in params if p.name in parameters.BY_NAME}
+        with self._sim_lock:
+            self._apply_changes({p.name: p.value for p in params if p.name in parameters.BY_NAME})
+
+    def _apply_changes(self, changes):
         for name, value in changes.items():
             self.config[name] = parameters.BY_NAME[name].coerce(value)
         sim_changes = {k: self.config[k] for k in changes if not k.startswith(NODE_LEVEL)}
@@ -378,6 +387,10 @@ class WetHairNode(Node):
     # --- the step -----------------------------------------------------------------------------
     def _tick(self):
         """One step: the real time since the last one, capped at ``max_step``."""
+        with self._sim_lock:
+            self._step()
+
+    def _step(self):
         now = time.monotonic()
         wall, self._last_tick = now - self._last_tick, now
         dt = min(max(wall, 1e-6), self.config['max_step'])
@@ -649,8 +662,8 @@ def _spin_until_stopped(node):
     done-callback to the future that is never removed, one per callback run. Under 1 kHz poses
     that leaked ~100 kB/s (found by scripts/soak.py: +15 % resident memory in 5 minutes).
     """
-    # Three threads: the step (with wetness, reset and parameters), head poses, diagnostics.
-    executor = MultiThreadedExecutor(num_threads=3, context=node.context)
+    # Threads for the step, head poses, diagnostics, and the rest (wetness, parameters, reset).
+    executor = MultiThreadedExecutor(num_threads=4, context=node.context)
     executor.add_node(node)
     try:
         while not node.finished.done() and rclpy.ok(context=node.context):

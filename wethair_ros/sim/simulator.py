@@ -168,6 +168,9 @@ class HairSimulator:
             substeps = len(self.head.path) if self.head.path else self.params['substeps']
         if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
             raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
+        if self.head.path is not None and len(self.head.path) != substeps:
+            raise ValueError(f'the head path has {len(self.head.path)} poses for {substeps} '
+                             'substeps')
         self._substeps = int(substeps)
         with self._threads():
             self._step(dt)
