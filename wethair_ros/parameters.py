@@ -64,8 +64,9 @@ PARAMETERS = (
     P('pose.check_frame', True,
       'reject poses whose header.frame_id is set and differs from frame_id'),
     # --- groom -----------------------------------------------------------------------------
-    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap) or file',
-      choices=('two_strands', 'scalp', 'file'), read_only=True),
+    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap), file, or '
+      'bundle (a disc of roots under the head, hanging free: figure 5)',
+      choices=('two_strands', 'scalp', 'file', 'bundle'), read_only=True),
     P('groom.file', '', "Cem Yuksel .hair file, used when groom.kind is 'file'",
       read_only=True),
     P('groom.file_scale', 0.01, 'metres per unit of groom.file (0.01: a file in centimetres)',
@@ -84,6 +85,8 @@ PARAMETERS = (
     P('groom.curl_turns', 3.0, 'helix turns along a curly strand', (0.0, 50.0), read_only=True),
     P('groom.seed', 7, 'random seed of the groom (jitter of roots and lengths)', (0, 2**31 - 1),
       read_only=True),
+    P('groom.bundle_radius', 0.02, "radius of the disc of roots of groom.kind 'bundle'",
+      (0.001, 1.0), read_only=True, unit='m'),
     P('groom.hair_radius', 0.001, 'particle radius r (collision and cohesion R = r_a + r_b)',
       (1e-5, 0.05), read_only=True, unit='m'),
     # --- head ------------------------------------------------------------------------------
@@ -144,6 +147,16 @@ PARAMETERS = (
     P('adaptive.max_per_segment', 4, 'refined particles per guide segment at most', (1, 32)),
     P('adaptive.budget', 65536, 'refined particles in total at most', (0, 10_000_000),
       read_only=True),
+    # --- render strands --------------------------------------------------------------------
+    P('render.strands_per_guide', 10, 'render strands drawn around each guide, interpolated '
+      'from the nearest guides and gathered into clumps when wet (0 = none)', (0, 64),
+      read_only=True),
+    P('render.gather', 0.85, 'pull of a soaked render strand toward its clump guide at the '
+      'tip (0 = interpolated only, 1 = onto the guide)', (0.0, 1.0)),
+    P('render.markers_decimation', 0, 'publish hair/render_markers every n-th step (0 = never)',
+      (0, 1000)),
+    P('render.markers_max_strands', 2000, 'render strands drawn in hair/render_markers (evenly '
+      'picked)', (0, 1000000)),
     # --- rerun -----------------------------------------------------------------------------
     P('rerun.mode', 'file', 'file, spawn, connect, serve or none',
       choices=('file', 'spawn', 'connect', 'serve', 'none'), read_only=True),
@@ -153,6 +166,8 @@ PARAMETERS = (
     P('rerun.bind', '127.0.0.1', "address for rerun.mode 'serve'", read_only=True),
     P('rerun.decimation', 6, 'log every n-th step (6: 5 frames per second at 30 Hz)', (1, 1000)),
     P('rerun.max_strands', 200, 'strands logged per frame (evenly picked)', (0, 100000)),
+    P('rerun.max_render_strands', 1000, 'render strands logged per frame, of the logged '
+      "strands' (evenly picked)", (0, 1000000)),
 )
 del P
 

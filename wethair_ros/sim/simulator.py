@@ -22,6 +22,7 @@ from .cohesion import CohesionPass, StrandSeparation, WaterExchange
 from .density import capped_rho, DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
+from .render_strands import RenderStrands
 from .saturation import SaturationPass, WetnessRates
 from .state import HairState
 from .. import parameters
@@ -70,6 +71,10 @@ class HairSimulator:
         self.exchange = WaterExchange(st)
         self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'])
         self.output = None
+        # Render strands: drawn around the guides from their state, never fed back (no physics).
+        per_guide = p['render.strands_per_guide']
+        self.render = RenderStrands.for_state(st, per_guide, p['groom.seed']) if per_guide else None
+        self.render_ms = 0.0
         self._apply_params()
         self.reset()
 
@@ -118,6 +123,7 @@ class HairSimulator:
         """All strands back to the rest pose at the head's current target pose, at rest."""
         with self._threads():
             self._reset()
+            self._render()
 
     def _reset(self):
         self.head.jump_to_target()
@@ -139,6 +145,7 @@ class HairSimulator:
             raise ValueError(f'dt must be positive and finite, got {dt}')
         with self._threads():
             self._step(dt)
+            self._render()
 
     @contextlib.contextmanager
     def _threads(self):
@@ -249,6 +256,17 @@ class HairSimulator:
             max_per_segment=p['adaptive.max_per_segment'], enabled=p['adaptive.enabled'],
             density=st.density)
 
+    def _render(self):
+        """Render strands from the guides and the head pose; timed apart from the step."""
+        if self.render is None:
+            return
+        t0 = time.perf_counter()
+        st = self.state
+        self.render.build(st.x, st.saturation, st.strand_offset, st.strand_count,
+                          self.head.matrix(), self.head.position, self._collision_axes,
+                          self._collide, self.params['render.gather'])
+        self.render_ms = (time.perf_counter() - t0) * 1e3
+
     # --- outputs ------------------------------------------------------------------------------
     @property
     def positions(self):
@@ -263,7 +281,13 @@ class HairSimulator:
                 'particles': out.count, 'guides': self.state.n, 'refined': refined,
                 'refined_refused': self.sampler.refused,
                 'saturation_mean': float(self.state.saturation.mean()),
-                'drips': self.drips, 'strand_resets': self.strand_resets}
+                'drips': self.drips, 'strand_resets': self.strand_resets,
+                'render_ms': self.render_ms}
+
+    @property
+    def render_output(self):
+        """The render strands of the last step (``RenderOutput``), or None when off."""
+        return None if self.render is None else self.render.output
 
     @property
     def drips(self):
