@@ -75,7 +75,8 @@ def simulate(wetness, strands, particles, seconds, decimation=3, overrides=None)
         if step % decimation == 0:
             frames.append(copy.deepcopy(
                 (sim.steps, sim.sim_time, T0_NS + int(round(sim.sim_time * 1e9)),
-                 sim.head.position, sim.head.quaternion, sim.output, sim.stats())))
+                 sim.head.position, sim.head.quaternion, sim.output, sim.stats(),
+                 sim.render_output)))
     stats = sim.stats()
     print(f'wetness {wetness}: {sim.state.n_strands} x {particles}, {sim.steps} steps in '
           f'{time.monotonic() - t_start:.0f} s, {stats["refined"]} refined particles, mean '
@@ -85,10 +86,13 @@ def simulate(wetness, strands, particles, seconds, decimation=3, overrides=None)
     return scene, frames
 
 
-def record(path, scene, frames, max_strands):
+def record(path, scene, frames, max_strands, max_render_strands=None):
     """Log the frames through ``RerunLogger`` (file mode, the node's blueprint)."""
+    if max_render_strands is None:
+        max_render_strands = parameters.defaults()['rerun.max_render_strands']
     logger = RerunLogger('file', path=path, decimation=1, max_strands=max_strands,
-                         hair_radius=scene['hair_radius'], head_radius=scene['head_radius'])
+                         hair_radius=scene['hair_radius'], head_radius=scene['head_radius'],
+                         max_render_strands=max_render_strands)
     logger.log_head_shape(scene['semi_axes'])
     for frame in frames:
         logger.log_frame(*frame)
@@ -142,10 +146,10 @@ def measure_size(workdir, seconds=60.0, log_hz=20.0, states=12, max_strands=300,
     t_start = time.monotonic()
     log_s = 0.0
     for k in range(n):
-        step, sim_time, ros_ns, position, quaternion, output, stats = frames[k % states]
+        step, sim_time, ros_ns, position, quaternion, output, stats, render = frames[k % states]
         t_log = time.monotonic()
         logger.log_frame(3 * k + 1, k / log_hz, T0_NS + int(k / log_hz * 1e9), position,
-                         quaternion, output, stats)
+                         quaternion, output, stats, render)
         log_s += time.monotonic() - t_log
         time.sleep(max(0.0, t_start + (k + 1) / log_hz - time.monotonic()))
     logger.close()
@@ -186,6 +190,8 @@ def main():
     parser.add_argument('--reuse', action='store_true',
                         help='log the frames simulated by an earlier run in --keep again')
     parser.add_argument('--out', default=os.path.join(REPO, 'docs'))
+    parser.add_argument('--prefix', default='rerun',
+                        help='file names: PREFIX_dry.png, PREFIX_wet.png, PREFIX_dry_wet.png')
     parser.add_argument('--measure-size', action='store_true',
                         help='only measure the MB per minute of a default node recording')
     parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
@@ -214,13 +220,13 @@ def main():
             if args.keep:
                 with open(cache, 'wb') as f:
                     pickle.dump((scene, frames), f)
-        rrd = os.path.join(workdir, f'rerun_{name}.rrd')
+        rrd = os.path.join(workdir, f'{args.prefix}_{name}.rrd')
         record(rrd, scene, frames, args.max_strands)
-        png = os.path.join(args.out, f'rerun_{name}.png')
+        png = os.path.join(args.out, f'{args.prefix}_{name}.png')
         screenshot(rrd, png, args.size)
         pngs.append(png)
         print(png, flush=True)
-    both = os.path.join(args.out, 'rerun_dry_wet.png')
+    both = os.path.join(args.out, f'{args.prefix}_dry_wet.png')
     side_by_side(*pngs, both)
     print(both)
     if not args.keep:

@@ -18,6 +18,7 @@ HEAD_POSE = 'head_pose'
 WETNESS = 'wetness'
 POINTS = 'hair/points'
 MARKERS = 'hair/markers'
+RENDER_MARKERS = 'hair/render_markers'
 DIAGNOSTICS = '/diagnostics'
 RESET = '~/reset'
 
@@ -33,6 +34,10 @@ ENDPOINTS = (
     Endpoint(MARKERS, 'publication', 'visualization_msgs/msg/MarkerArray', 'reliable, depth 1',
              "ns `strands`: LINE_LIST markers of 100 strands each coloured by saturation per "
              "vertex; ns `head`: the head ellipsoid; DELETEALL first when the count shrinks"),
+    Endpoint(RENDER_MARKERS, 'publication', 'visualization_msgs/msg/MarkerArray',
+             'reliable, depth 1',
+             'render strands (off by default: `render.markers_decimation`): ns `strands`, '
+             'LINE_LIST markers of 100 render strands each coloured by saturation per vertex'),
     Endpoint(DIAGNOSTICS, 'publication', 'diagnostic_msgs/msg/DiagnosticArray',
              'reliable, depth 10',
              'about once a second: step time per stage, rate, particle and refined counts, '

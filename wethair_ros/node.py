@@ -44,7 +44,8 @@ from wethair_ros.sim.simulator import compile_kernels, HairSimulator
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
-NODE_LEVEL = ('rate_hz', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.')
+NODE_LEVEL = ('rate_hz', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.', 'rerun.',
+              'render.markers_')
 
 
 class ConfigError(ValueError):
@@ -87,6 +88,7 @@ class WetHairNode(Node):
 
         self.points_pub = self.create_publisher(PointCloud2, 'hair/points', 1)
         self.markers_pub = self.create_publisher(MarkerArray, 'hair/markers', 1)
+        self.render_markers_pub = self.create_publisher(MarkerArray, 'hair/render_markers', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.create_subscription(PoseStamped, 'head_pose', self._on_pose,
                                  qos_profile_sensor_data)
@@ -103,6 +105,7 @@ class WetHairNode(Node):
         self._diag_timer = self.create_timer(self.config['diagnostics.period'],
                                              self._publish_diagnostics, clock=self._wall)
         self._previous_markers = None
+        self._previous_render_markers = None
         self._window = {'steps': 0, 'step_ms': 0.0, 't0': time.monotonic()}
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
@@ -175,7 +178,7 @@ class WetHairNode(Node):
             mode=c['rerun.mode'], path=c['rerun.path'], url=c['rerun.url'], bind=c['rerun.bind'],
             decimation=c['rerun.decimation'], max_strands=c['rerun.max_strands'],
             hair_radius=c['groom.hair_radius'], head_radius=c['head.radius'],
-            log_error=self.get_logger().error)
+            log_error=self.get_logger().error, max_render_strands=c['rerun.max_render_strands'])
 
     def _start_step_timer(self):
         if self._step_timer is not None:
@@ -312,6 +315,8 @@ class WetHairNode(Node):
             self.rerun.decimation = self.config['rerun.decimation']
         if 'rerun.max_strands' in changes:
             self.rerun.max_strands = self.config['rerun.max_strands']
+        if 'rerun.max_render_strands' in changes:
+            self.rerun.max_render_strands = self.config['rerun.max_render_strands']
         if 'diagnostics.period' in changes:
             self.destroy_timer(self._diag_timer)
             self._diag_timer = self.create_timer(self.config['diagnostics.period'],
@@ -367,10 +372,18 @@ class WetHairNode(Node):
             self._previous_markers = marker_count(self.sim.state.n_strands,
                                                   c['markers.max_strands'])
             self._first_published()
+        render = self.sim.render_output
+        if render is not None and c['render.markers_decimation'] \
+                and step % c['render.markers_decimation'] == 0:
+            self.render_markers_pub.publish(build_marker_array_serialized(
+                render, stamp, frame, max_strands=c['render.markers_max_strands'],
+                previous_count=self._previous_render_markers))
+            self._previous_render_markers = marker_count(
+                render.n_strands, c['render.markers_max_strands'], head=False)
         if self.rerun.active:
             self.rerun.log_frame(step, self.sim.sim_time, self.get_clock().now().nanoseconds,
                                  self.sim.head.position, self.sim.head.quaternion, out,
-                                 self.sim.stats())
+                                 self.sim.stats(), render)
 
     def _first_published(self):
         if self.first_publish_time is None:
@@ -417,7 +430,7 @@ class WetHairNode(Node):
                   'rejected_total': sum(self.rejected.values()),
                   'poses_per_second': received['poses'] / elapsed,
                   'wetness_per_second': received['wetness'] / elapsed,
-                  'pose_age_ms': 1e3 * pose_age}
+                  'pose_age_ms': 1e3 * pose_age, 'render_ms': stats['render_ms']}
         values.update({f'stage_ms.{k}': v for k, v in stats['stage_ms'].items()})
         values.update({f'rejected.{k}': v for k, v in self.rejected.items()})
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]

@@ -23,6 +23,8 @@ Entities (REP-103: metres, right-handed, Z up, declared by ``ViewCoordinates`` o
     world/hair/strands        LineStrips3D, the strand curves coloured by saturation
     world/hair/guides         Points3D, guide particles (yellow)
     world/hair/refined        Points3D, refined Bezier particles (red)
+    world/hair/render_strands LineStrips3D, the render strands of the drawn guides (thin,
+                              coloured by saturation like the strands)
     stats/step_ms/<stage>     Scalars, wall time of each simulation stage
     stats/particles/total     Scalars, guides + refined particles
     stats/particles/refined   Scalars, refined particles
@@ -61,6 +63,7 @@ REFINED_COLOUR = (230, 30, 30)    # red, as the paper's figures draw refined par
 HEAD_COLOUR = (105, 105, 112)     # mannequin grey: pale, blue, yellow and red all stand out
 GUIDE_RADIUS_SCALE = 1.15         # guide beads just thicker than the strand line ...
 REFINED_RADIUS_SCALE = 1.9        # ... refined ones more, so the few red ones show
+RENDER_RADIUS_SCALE = 0.25        # render strands: fine hairs, a quarter of a guide's line
 COLOUR_LEVELS = 16                # saturation bands along a strand
 SERVER_MEMORY_LIMIT = '512MiB'    # serve mode: oldest data dropped beyond this
 # File mode batches into few, large chunks: nobody waits for the data, and the file sink keeps
@@ -74,6 +77,7 @@ LEGEND = """**Wet hair** (metres, Z up)
 * strands: **pale** = dry → **blue** = soaked (saturation along each strand)
 * **yellow** beads: guide particles
 * **red** beads: refined (Bezier) particles where wet strands bend
+* thin strands: render strands drawn around the guides (gathered into clumps when wet)
 * grey: the head's collision shape
 """
 # Keys of a ``stats`` dict (``HairSimulator.stats()``) that are logged under their own entity or
@@ -195,7 +199,7 @@ class RerunLogger:
     def __init__(self, mode='file', path='wethair.rrd', url=DEFAULT_URL, bind='127.0.0.1',
                  port=DEFAULT_PORT, decimation=3, max_strands=300, hair_radius=0.001,
                  head_radius=0.1, head_center=(0.0, 0.0, 0.0), log_error=None,
-                 application_id=APPLICATION_ID):
+                 application_id=APPLICATION_ID, max_render_strands=1000):
         if mode not in MODES:
             raise ValueError(f"rerun mode must be one of {', '.join(MODES)}, got {mode!r}")
         if int(decimation) < 1:
@@ -203,6 +207,7 @@ class RerunLogger:
         self.mode = mode
         self.decimation = int(decimation)
         self.max_strands = int(max_strands)
+        self.max_render_strands = int(max_render_strands)
         self.hair_radius = float(hair_radius)
         if log_error is None:
             log_error = logging.getLogger('wethair_ros.rerun').error
@@ -313,12 +318,14 @@ class RerunLogger:
             self._fail(f'rerun: logging the head failed ({exc}); Rerun logging is off', True)
 
     def log_frame(self, step, sim_time, ros_time_ns, head_position, head_quaternion, output,
-                  stats=None):
+                  stats=None, render=None):
         """Log one simulation step if it is a ``decimation``-th call; return whether it was.
 
         ``head_quaternion`` is (x, y, z, w). ``ros_time_ns`` may be None (no ROS clock).
         ``stats`` may hold ``stage_ms`` (dict stage -> ms), ``step_ms``, ``drips``,
         ``saturation_mean`` (else computed from the guides) and any other numbers.
+        ``render`` is the simulator's ``RenderOutput`` (or None): the render strands of the
+        drawn guides are logged with them.
         """
         if self._rec is None:
             return False
@@ -327,7 +334,7 @@ class RerunLogger:
             return False
         try:
             self._log_frame(step, sim_time, ros_time_ns, head_position, head_quaternion,
-                            output, stats or {})
+                            output, stats or {}, render)
         except Exception as exc:
             self._fail(f'rerun: logging a frame failed ({type(exc).__name__}: {exc}); '
                        'Rerun logging is off', True)
@@ -336,7 +343,7 @@ class RerunLogger:
         return True
 
     def _log_frame(self, step, sim_time, ros_time_ns, head_position, head_quaternion, output,
-                   stats):
+                   stats, render=None):
         rr, rec = self._rr, self._rec
         rec.set_time('step', sequence=int(step))
         rec.set_time('sim_time', duration=float(sim_time))
@@ -348,6 +355,8 @@ class RerunLogger:
             translation=np.asarray(head_position, dtype=np.float64).reshape(3),
             quaternion=rr.Quaternion(xyzw=np.asarray(head_quaternion, dtype=np.float64))))
         self._log_hair(output)
+        if render is not None:
+            self._log_render(render, output.curve_count.shape[0])
         self._log_stats(output, stats)
 
     def picked_strands(self, n_strands):
@@ -356,17 +365,33 @@ class RerunLogger:
             self._picked = (n_strands, pick_strands(n_strands, self.max_strands))
         return self._picked[1]
 
+    def _log_strands(self, entity, strands, picked, radius):
+        """Curves ``picked`` of ``strands`` (a HairOutput or RenderOutput), by saturation."""
+        vertices, counts = curve_vertices(strands, picked)
+        order, offsets, band = colour_runs(strands.saturation[vertices], counts)
+        points = np.ascontiguousarray(strands.positions[vertices[order]], dtype=np.float32)
+        self._rec.log(entity, self._rr.LineStrips3D(
+            _strip_array(self._rr, points, offsets), radii=radius, colors=BAND_COLOURS[band]))
+
+    def _log_render(self, render, n_guides):
+        """Render strands of the drawn guides, at most ``max_render_strands`` (evenly picked)."""
+        picked = self.picked_strands(n_guides)
+        if picked.size == n_guides:
+            strands = np.arange(render.guide.shape[0])
+        else:
+            is_picked = np.zeros(n_guides, dtype=bool)
+            is_picked[picked] = True
+            strands = np.flatnonzero(is_picked[render.guide])
+        strands = strands[pick_strands(strands.size, self.max_render_strands)]
+        self._log_strands('world/hair/render_strands', render, strands,
+                          RENDER_RADIUS_SCALE * self.hair_radius)
+
     def _log_hair(self, output):
         rr, rec = self._rr, self._rec
         n_strands = output.curve_count.shape[0]
         picked = self.picked_strands(n_strands)
         positions = output.positions
-        vertices, counts = curve_vertices(output, picked)
-        order, offsets, band = colour_runs(output.saturation[vertices], counts)
-        points = np.ascontiguousarray(positions[vertices[order]], dtype=np.float32)
-        rec.log('world/hair/strands', rr.LineStrips3D(
-            _strip_array(rr, points, offsets), radii=self.hair_radius,
-            colors=BAND_COLOURS[band]))
+        self._log_strands('world/hair/strands', output, picked, self.hair_radius)
         if picked.size == n_strands:
             drawn = np.ones(output.count, dtype=bool)
         else:
