@@ -43,10 +43,11 @@ def refined_arc(sim):
     return st.arc[index[~guides]]
 
 
-def run(strands, particles, seconds, wetness=1.0, extra=None):
-    """Wet scalp under motion; refined counts per half over the last second, and the sim."""
-    sim = HairSimulator({'groom.strands': strands, 'groom.particles_per_strand': particles,
-                         'wetness.initial': wetness, 'rerun.mode': 'none', **(extra or {})})
+def run(strands, particles, seconds, wetness=1.0, extra=None, groom='scalp'):
+    """Wet hair under motion; refined counts per half over the last second, and the sim."""
+    sim = HairSimulator({'groom.kind': groom, 'groom.strands': strands,
+                         'groom.particles_per_strand': particles, 'wetness.initial': wetness,
+                         'render.strands_per_guide': 0, 'rerun.mode': 'none', **(extra or {})})
     head_shake, head_nod = shake(25.0, 0.8), nod(10.0, 0.5)
     steps = int(seconds / DT)
     upper = lower = 0
@@ -93,12 +94,14 @@ def main():
     parser.add_argument('--particles', type=int, default=32)
     parser.add_argument('--seconds', type=float, default=6.0)
     parser.add_argument('--wetness', type=float, default=1.0)
+    parser.add_argument('--groom', choices=('scalp', 'bundle'), default='scalp',
+                        help='scalp: the default cap; bundle: strands hanging free from a disc')
     parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                         help='more simulator parameters (numbers)')
     parser.add_argument('--out', default=os.path.join(DOCS, 'figure5.png'))
     a = parser.parse_args()
     extra = {k: float(v) for k, v in (item.split('=', 1) for item in a.set)}
-    upper, lower, sim = run(a.strands, a.particles, a.seconds, a.wetness, extra)
+    upper, lower, sim = run(a.strands, a.particles, a.seconds, a.wetness, extra, a.groom)
     total = max(upper + lower, 1)
     print(f'refined particles over the last second: {upper + lower} '
           f'(upper half {upper / total:.1%}, lower half {lower / total:.1%})')

@@ -1,8 +1,9 @@
 """Grooms: the rest shape of every strand, in the head frame.
 
 A groom is ``(rest_local, strand_offset, strand_count)``: particle positions in the head frame,
-root first, strand by strand. Three sources: the paper's two-strand scene (figs. 3 and 4), a
-scalp cap of strands rooted on a Fibonacci lattice, and Cem Yuksel's ``.hair`` files.
+root first, strand by strand. Four sources: the paper's two-strand scene (figs. 3 and 4), a
+scalp cap of strands rooted on a Fibonacci lattice, Cem Yuksel's ``.hair`` files, and a bundle
+hanging free from a disc of roots under the head (the scene of figure 5).
 """
 
 import math
@@ -146,6 +147,30 @@ def scalp_cap(n_strands, particles, length, head_radius, scale_x=1.0, scale_y=1.
     return Groom(np.concatenate(strands), offsets, counts, collide_with_head=True)
 
 
+def bundle(n_strands, particles, length, head_radius, disc_radius=0.02, hair_radius=0.001,
+           seed=7):
+    """Strands hanging straight down from a disc of roots just under the head (a tassel).
+
+    Roots on a sunflower lattice (even spacing) over a horizontal disc of ``disc_radius``
+    touching the bottom of the head's collision sphere, so every strand hangs free below the
+    head; seeded jitter of a few degrees in direction and +-5 % in length.
+    """
+    rng = np.random.default_rng(seed)
+    k = np.arange(n_strands) + 0.5
+    r = disc_radius * np.sqrt(k / n_strands)
+    phi = k * np.pi * (3.0 - np.sqrt(5.0))
+    z0 = -(head_radius + hair_radius) * 1.002
+    strands = []
+    for i in range(n_strands):
+        d = np.array([0.0, 0.0, -1.0]) + 0.03 * rng.standard_normal(3) * np.array([1, 1, 0])
+        d /= _norm(d)
+        seg = length * (1.0 + 0.05 * rng.uniform(-1.0, 1.0)) / (particles - 1)
+        root = np.array([r[i] * np.cos(phi[i]), r[i] * np.sin(phi[i]), z0])
+        strands.append(root + seg * np.arange(particles)[:, None] * d)
+    offsets, counts = uniform_layout(n_strands, particles)
+    return Groom(np.concatenate(strands), offsets, counts, collide_with_head=True)
+
+
 def from_params(params):
     """The groom named by the flat parameter dict (see ``wethair_ros.parameters``)."""
     kind = params['groom.kind']
@@ -158,6 +183,10 @@ def from_params(params):
                          params['groom.cap_angle_deg'], params['groom.hair_radius'],
                          params['groom.curl_radius'], params['groom.curl_turns'],
                          params['groom.seed'])
+    if kind == 'bundle':
+        return bundle(params['groom.strands'], m, params['groom.length'], params['head.radius'],
+                      params['groom.bundle_radius'], params['groom.hair_radius'],
+                      params['groom.seed'])
     if kind == 'file':
         from .hairfile import load_groom
         rest_local, offsets, counts = load_groom(
