@@ -9,7 +9,8 @@ Set up once, in the head frame, from the groom's rest shape (seeded, so the same
 
 * a root in a disc of radius ``ROOT_SPREAD`` x (distance to the nearest other guide root)
   around the own guide's root, in the plane of the neighbouring roots (the scalp's tangent
-  plane; for a lone guide, or guide roots on a line, the plane across the strand);
+  plane; for a lone guide, or guide roots on a line, the plane across the strand), then,
+  when the guide roots lie on the head's collision ellipsoid (the scalp), moved onto it;
 * the 3 guide roots nearest to that root (the nearest one is the strand's *clump guide*) and
   the strand's barycentric weights over their triangle (negative ones clamped to 0; a
   degenerate triangle gets inverse-distance weights);
@@ -156,7 +157,8 @@ def _weights(point, corners):
 class RenderStrands:
     """``per_guide`` render strands per guide: set up once, rebuilt by :meth:`build`."""
 
-    def __init__(self, rest_local, strand_offset, strand_count, per_guide, seed=7):
+    def __init__(self, rest_local, strand_offset, strand_count, per_guide, seed=7,
+                 scalp_axes=None):
         if per_guide < 1:
             raise ValueError(f'render strands per guide must be >= 1, got {per_guide}')
         rest_local = np.ascontiguousarray(rest_local, dtype=np.float64)
@@ -182,6 +184,10 @@ class RenderStrands:
         angle = rng.uniform(0.0, 2.0 * np.pi, size=n)
         render_roots = roots[own] + radius[:, None] * (np.cos(angle)[:, None] * e1[own]
                                                        + np.sin(angle)[:, None] * e2[own])
+        if scalp_axes is not None and np.allclose(
+                np.linalg.norm(roots / scalp_axes, axis=1), 1.0, rtol=0.0, atol=1e-6):
+            # Guide roots on the scalp ellipsoid: render roots onto it too, as the guides'.
+            render_roots /= np.linalg.norm(render_roots / scalp_axes, axis=1)[:, None]
         self.guides = np.empty((n, 3), dtype=np.int32)
         self.weights = np.empty((n, 3))
         padded = np.vstack([roots, np.full((1, 3), np.nan)])   # index -1: no such guide
@@ -210,9 +216,10 @@ class RenderStrands:
             curve_offset=first, curve_count=count)
 
     @classmethod
-    def for_state(cls, state, per_guide, seed=7):
+    def for_state(cls, state, per_guide, seed=7, scalp_axes=None):
         """Render strands of a :class:`~wethair_ros.sim.state.HairState`'s groom."""
-        return cls(state.rest_local, state.strand_offset, state.strand_count, per_guide, seed)
+        return cls(state.rest_local, state.strand_offset, state.strand_count, per_guide, seed,
+                   scalp_axes)
 
     @property
     def n_strands(self):
@@ -298,3 +305,29 @@ def build_render_strands(x, saturation, strand_offset, strand_count, guides, wei
             out_pos[j, 1] = qy
             out_pos[j, 2] = qz
             out_sat[j] = s
+
+
+def build_render_strands_reference(render, x, saturation, strand_offset, strand_count,
+                                   rotation, translation, collision_axes, collide, gather):
+    """:func:`build_render_strands` in plain NumPy, for the tests: ``(positions, saturation)``."""
+    out = render.output
+    n, p = render.n_strands, render.points
+    strand = np.repeat(np.arange(n), out.curve_count)
+    k = np.arange(out.count) - np.repeat(out.curve_offset, out.curve_count)
+    u = (k / (p - 1))[:, None]
+    rot = np.asarray(rotation, dtype=np.float64)
+    guides = render.guides[strand]                                     # (K, 3)
+    index = (np.asarray(strand_offset)[guides]
+             + np.minimum(k[:, None], np.asarray(strand_count)[guides] - 1))
+    w = render.weights[strand]
+    base = (np.einsum('ki,kij->kj', w, x[index]) + render.offset[strand] @ rot.T
+            + u * (render.jitter[strand] @ rot.T))
+    s = np.einsum('ki,ki->k', w, saturation[index])
+    pull = np.clip(gather * s * (2.0 - s) * u[:, 0] * (2.0 - u[:, 0]), 0.0, 1.0)[:, None]
+    q = base + pull * (x[index[:, 0]] - base)
+    if collide:
+        d = q - translation
+        inside = np.sum((d @ rot / collision_axes) ** 2, axis=1)
+        push = (inside > 1e-18) & (inside < 1.0)
+        q[push] = translation + d[push] / np.sqrt(inside[push])[:, None]
+    return q, s

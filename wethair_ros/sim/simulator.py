@@ -73,7 +73,9 @@ class HairSimulator:
         self.output = None
         # Render strands: drawn around the guides from their state, never fed back (no physics).
         per_guide = p['render.strands_per_guide']
-        self.render = RenderStrands.for_state(st, per_guide, p['groom.seed']) if per_guide else None
+        self.render = RenderStrands.for_state(
+            st, per_guide, p['groom.seed'], self.head.semi_axes + p['groom.hair_radius']
+            if self.groom.collide_with_head else None) if per_guide else None
         self.render_ms = 0.0
         self._apply_params()
         self.reset()
