@@ -8,7 +8,9 @@ where strands bend away from each other, and the clumped lower part gets few, be
 density condition (density at i lower than at i + 1) fails.
 
 Writes ``docs/figure5.png`` (side view, guides grey, refined particles red) and prints the
-fractions. Run: ``.venv/bin/python scripts/figure5.py [--strands N] [--particles M]``
+fractions. Run: ``.venv/bin/python scripts/figure5.py [--strands N] [--particles M]``;
+``--groom bundle`` hangs the strands free from a disc of roots under the head instead (the
+scene where the paper's claim could hold: no strand lies on the head).
 """
 
 import argparse
@@ -76,8 +78,9 @@ def draw(sim, upper, lower, path):
     ax.add_patch(plt.Circle(sim.head.position[[0, 2]], sim.params['head.radius'],
                             color='#d9c2a7', zorder=0))
     total = max(upper + lower, 1)
-    ax.set_title(f'wet scalp, {sim.state.n_strands} x {sim.state.strand_count[0]}: refined '
-                 f'particles {100 * upper / total:.0f} % upper half, '
+    ax.set_title(f"wet {sim.params['groom.kind']}, {sim.state.n_strands} x "
+                 f'{sim.state.strand_count[0]}: refined particles '
+                 f'{100 * upper / total:.0f} % upper half, '
                  f'{100 * lower / total:.0f} % lower half', fontsize=9)
     ax.set_aspect('equal')
     ax.set_xlabel('x (m)')
@@ -105,6 +108,11 @@ def main():
     total = max(upper + lower, 1)
     print(f'refined particles over the last second: {upper + lower} '
           f'(upper half {upper / total:.1%}, lower half {lower / total:.1%})')
+    st = sim.state
+    tips, roots = st.x[st.strand_offset + st.strand_count - 1], st.x[st.strand_offset]
+    length = st.rest_length.sum() / st.n_strands
+    print(f'tips {np.median(roots[:, 2] - tips[:, 2]):.3f} m below their roots (median) on '
+          f'strands {length:.3f} m long')
     draw(sim, upper, lower, a.out)
 
 

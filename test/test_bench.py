@@ -282,3 +282,20 @@ def test_quick_node_measurement(monkeypatch):
         assert positive(node[key]), key
     # Markers go out every second step, points every step.
     assert node['markers_per_second'] < node['points_per_second']
+
+
+def test_render_strands_are_timed_and_their_target_checked(quick_report):
+    for s in quick_report['scenes']:
+        sim = HairSimulator(bench.QUICK_SCENES[s['name']][0])
+        assert s['render_strands'] == sim.render.n_strands > 0
+        assert s['render_points'] == sim.render_output.count
+        assert s['render_ms_p10'] <= s['render_ms_median'] <= s['render_ms_p90']
+        assert s['message_bytes']['render_markers'] > 0
+    assert '#### Render strands' in bench.markdown(quick_report)
+    assert bench.SCENES['scalp_1000x32'][0]['render.strands_per_guide'] == 20   # 20,000 x 32
+    scene = {'name': 'scalp_1000x32', 'step_ms_median': 10.0, 'render_strands': 20000,
+             'messages_ms': {'point_cloud': 1.0, 'marker_array': 1.0}}
+    target = 'render strands at 1000x32 (20,000 x 32), median ms <= 3'
+    for ms, ok in ((2.9, True), (3.1, False)):
+        rows = bench.check_targets({'scenes': [{**scene, 'render_ms_median': ms}]})
+        assert {t['target']: t['ok'] for t in rows}[target] is ok

@@ -1,5 +1,7 @@
 """Render strands: rooted on the scalp, following the guides and the head, gathered when wet."""
 
+import contextlib
+
 import numba
 import numpy as np
 import pytest
@@ -252,3 +254,72 @@ def test_set_up_is_bounded_by_the_neighbourhood(per_guide):
     # the clump guide is the nearest guide root to the render root
     d = np.linalg.norm(render.root_local[:, None] - roots[None], axis=2)
     np.testing.assert_array_equal(render.guides[:, 0], d.argmin(axis=1))
+
+
+@pytest.mark.parametrize('max_strands, max_render', [(60, 1000), (20, 1000), (60, 100)])
+def test_rerun_logs_the_render_strands_of_the_logged_guides(tmp_path, max_strands, max_render):
+    from test_rerun_log import column, glue_strips, read_recording, rerun_verify
+    from wethair_ros.rerun_log import pick_strands, RerunLogger
+    sim = sim_of(wetness__initial=1.0)
+    shake(sim, 10)
+    out = sim.render_output
+    path = tmp_path / 'render.rrd'
+    logger = RerunLogger('file', path=str(path), decimation=1, max_strands=max_strands,
+                         max_render_strands=max_render)
+    args = (1, DT, None, sim.head.position, sim.head.quaternion, sim.output, sim.stats())
+    assert logger.log_frame(*args, out)
+    assert logger.log_frame(*args)                              # no render strands: none
+    logger.close()
+    assert rerun_verify(path).returncode == 0
+    guides = pick_strands(60, max_strands)
+    strands = np.flatnonzero(np.isin(out.guide, guides))
+    strands = strands[pick_strands(strands.size, max_render)]
+    strips = column(read_recording(path)['/world/hair/render_strands']['temporal'],
+                    'LineStrips3D:strips')
+    assert len(strips) == 1
+    wanted = np.concatenate([np.arange(o, o + c) for o, c in
+                             zip(out.curve_offset[strands], out.curve_count[strands])])
+    np.testing.assert_array_equal(glue_strips(strips[0]),
+                                  out.positions[wanted].astype(np.float32))
+
+
+@contextlib.contextmanager
+def node_and_probe(domain, params):
+    """The node in its own process (ready) and a probe node here; both stopped after."""
+    from ros_helpers import NodeProcess, Probe
+    proc = NodeProcess(domain, params)
+    probe = Probe(domain)
+    try:
+        proc.wait_ready()
+        yield proc, probe
+    finally:
+        probe.close()
+        assert proc.stop() == 0, proc.output()
+
+
+@pytest.mark.ros
+def test_the_node_publishes_render_markers_only_when_asked():
+    from diagnostic_msgs.msg import DiagnosticArray
+    from sensor_msgs.msg import PointCloud2
+    from wethair_ros.interface import diagnostic_values
+    params = {'groom.strands': 40, 'groom.particles_per_strand': 10, 'rerun.mode': 'none',
+              'render.strands_per_guide': 5, 'render.markers_decimation': 2,
+              'render.markers_max_strands': 150, 'wetness.initial': 1.0}
+    with node_and_probe(77, params) as (proc, probe):
+        got, diag = [], []
+        probe.node.create_subscription(MarkerArray, '/hair/render_markers', got.append, 1)
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', diag.append, 10)
+        assert probe.spin_until(lambda: len(got) >= 3 and diag, 30.0), proc.output()
+        msg = got[-1]
+        assert [m.ns for m in msg.markers] == ['strands', 'strands']     # 150 = 100 + 50
+        assert all(m.type == Marker.LINE_LIST for m in msg.markers)
+        xyz = np.array([(p.x, p.y, p.z) for m in msg.markers for p in m.points])
+        assert len(xyz) >= 150 * 2 * 8 and np.isfinite(xyz).all()
+        assert np.linalg.norm(xyz, axis=1).min() > 0.1                    # outside the head
+        assert diagnostic_values(diag[-1].status[0])['render_ms'] > 0.0
+    with node_and_probe(77, {**params, 'render.markers_decimation': 0}) as (proc, probe):
+        got, clouds = [], []
+        probe.node.create_subscription(MarkerArray, '/hair/render_markers', got.append, 1)
+        probe.node.create_subscription(PointCloud2, '/hair/points', clouds.append, 1)
+        assert probe.spin_until(lambda: len(clouds) >= 10, 30.0), proc.output()
+        assert got == []

@@ -7,6 +7,8 @@ head radius 0.1 m, hair 0.25 m, soaked, head shaking 20 deg at 1 Hz; or ``--stra
 * the full simulation step and each stage the simulator times (``HairSimulator.stage_ms``,
   read as the simulator names them), median and p10-p90 over the timed steps, after warm-up
   steps (numba compile or cache load, hair set in motion);
+* the render strands (built after each step, timed apart from it: ``HairSimulator.render_ms``;
+  20 per guide at 1000 x 32, the issue's 20,000 x 32) and their ``hair/render_markers``;
 * building the ``hair/points`` PointCloud2 and the ``hair/markers`` MarkerArray (the CDR bytes
   the node publishes; also the message object and the obvious reference builder), and logging
   one Rerun frame to a file;
@@ -75,7 +77,7 @@ SCENES = {
     'two_strands': ({**HEAD, 'groom.kind': 'two_strands', 'groom.particles_per_strand': 9},
                     'circle'),        # the paper's figs. 3-4: two strands of 9 guides
     'scalp_500x16': (scalp(500, 16), 'shake'),
-    'scalp_1000x32': (scalp(1000, 32), 'shake'),
+    'scalp_1000x32': ({**scalp(1000, 32), 'render.strands_per_guide': 20}, 'shake'),
     'scalp_4000x32': (scalp(4000, 32), 'shake'),
 }
 QUICK_SCENES = {
@@ -150,10 +152,11 @@ def advance(sim, motion, steps, seconds=None):
     return steps
 
 
-def timed_steps(sim, motion, steps, seconds=None, min_steps=MIN_TIMED_STEPS):
+def timed_steps(sim, motion, steps, seconds=None, min_steps=MIN_TIMED_STEPS, render=None):
     """Step along ``motion``; per step the total and per-stage times (ms).
 
-    Stops early after ``seconds``, but not before ``min_steps`` steps.
+    Stops early after ``seconds``, but not before ``min_steps`` steps. A list ``render``
+    collects the render strands' build time of every step.
     """
     totals, stages = [], {}
     t_end = None if seconds is None else time.monotonic() + seconds
@@ -163,6 +166,8 @@ def timed_steps(sim, motion, steps, seconds=None, min_steps=MIN_TIMED_STEPS):
         totals.append(sim.step_ms)
         for name, ms in sim.stage_ms.items():
             stages.setdefault(name, []).append(ms)
+        if render is not None:
+            render.append(sim.render_ms)
         if t_end is not None and time.monotonic() > t_end and len(totals) >= min_steps:
             break
     return totals, stages
@@ -207,10 +212,13 @@ def time_messages(sim, motion, settings, tmpdir):
     previous = marker_count(sim.state.n_strands, p['markers.max_strands'])
     rec = RerunLogger(mode='file', path=os.path.join(tmpdir, 'bench.rrd'), decimation=1,
                       max_strands=p['rerun.max_strands'], hair_radius=p['groom.hair_radius'],
-                      head_radius=p['head.radius'])
+                      head_radius=p['head.radius'],
+                      max_render_strands=p['rerun.max_render_strands'])
     rec.log_head_shape(sim.head.semi_axes)
     times = {'point_cloud': [], 'marker_array': [], 'rerun_frame': []}
     sizes = {}
+    if sim.render is not None:
+        times['render_markers'] = []
     for _ in range(settings.message_reps):
         advance(sim, motion, 1)
         out = sim.output
@@ -224,9 +232,16 @@ def time_messages(sim, motion, settings, tmpdir):
             previous_count=previous), 1)
         times['marker_array'] += t
         sizes['marker_array'] = len(data)
+        if sim.render is not None:
+            t, data = _time_call(lambda: build_marker_array_serialized(
+                sim.render_output, stamp, 'world',
+                max_strands=p['render.markers_max_strands']), 1)
+            times['render_markers'] += t
+            sizes['render_markers'] = len(data)
         stats = sim.stats()
         t, _ = _time_call(lambda: rec.log_frame(sim.steps, sim.sim_time, None, sim.head.position,
-                                                sim.head.quaternion, out, stats), 1)
+                                                sim.head.quaternion, out, stats,
+                                                sim.render_output), 1)
         times['rerun_frame'] += t
     sizes['rerun_frames'] = rec.frames_logged
     out = sim.output
@@ -255,7 +270,9 @@ def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
     # The baselines start from this state (cloned now), the real step is timed from it.
     start = baselines.clone_simulator(sim) if with_baselines else None
     _log(f'[{name}] timing up to {settings.steps} steps')
-    totals, stages = timed_steps(sim, motion, settings.steps, settings.scene_seconds)
+    render_ms = []
+    totals, stages = timed_steps(sim, motion, settings.steps, settings.scene_seconds,
+                                 render=render_ms)
     med, p10, p90 = spread(totals)
     st_med, st_lo, st_hi = stage_table(stages)
     record = {
@@ -266,6 +283,12 @@ def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
         'step_ms_median': med, 'step_ms_p10': p10, 'step_ms_p90': p90,
         'stages_ms': st_med, 'stages_ms_p10': st_lo, 'stages_ms_p90': st_hi,
     }
+    if sim.render is not None:
+        out = sim.render_output
+        record['render_strands'] = int(out.n_strands)
+        record['render_points'] = int(out.count)
+        record['render_ms_median'], record['render_ms_p10'], record['render_ms_p90'] = \
+            spread(render_ms)
     _log(f'[{name}] step {_fmt(med, p10, p90)} ms over {len(totals)} steps; messages')
     msg, sizes = time_messages(sim, motion, settings, tmpdir)
     record['messages_ms'] = {k: v[0] for k, v in msg.items()}
@@ -687,6 +710,9 @@ def check_targets(report):
                 at_most=False)
             add('naive numba / step at 1000x32 >= 5', mid['ratios'].get('naive_numba'), 5.0,
                 at_most=False)
+    if mid and mid.get('render_strands'):
+        add(f"render strands at 1000x32 ({mid['render_strands']:,} x 32), median ms <= 3",
+            mid['render_ms_median'], 3.0)
     scaling = report.get('scaling', {}).get('scalp_4000x32 / scalp_1000x32')
     if scaling is not None:
         add('step 4000x32 / step 1000x32 <= 4.5', scaling, 4.5)
@@ -744,6 +770,21 @@ def markdown(report):
             lines.append(f"| {s['name']} | " + ' | '.join(
                 _fmt(ms[k], s['messages_ms_p10'][k], s['messages_ms_p90'][k]) for k, _ in msgs)
                 + f" | {b['point_cloud'] / 1024:.0f} | {b['marker_array'] / 1024:.0f} |")
+    rendered = [s for s in scenes if s.get('render_strands')]
+    if rendered:
+        lines += _section(report, 'Render strands', 'Built after every step from the guides, '
+                          'the saturation and the head pose (not part of the step time): ms, '
+                          'median [p10-p90] over the timed steps; hair/render_markers: ms to '
+                          'build the CDR bytes, and their size.')
+        lines += ['| scene | guides | render strands | points | build ms | hair/render_markers '
+                  'ms | hair/render_markers kB |', '|---' * 7 + '|']
+        for s in rendered:
+            ms, b = s['messages_ms'], s['message_bytes']
+            lines.append(f"| {s['name']} | {s['strands']} | {s['render_strands']} | "
+                         f"{s['render_points']} | "
+                         f"{_fmt(s['render_ms_median'], s['render_ms_p10'], s['render_ms_p90'])}"
+                         f" | {_fmt(ms.get('render_markers'))} | "
+                         f"{b.get('render_markers', 0) / 1024:.0f} |")
     with_base = [s for s in scenes if s.get('baselines_ms')]
     if with_base:
         lines += _section(report, 'Baselines', 'The same physics on the same scene state '
