@@ -31,7 +31,7 @@
     # reject poses whose header.frame_id is set and differs from frame_id
     pose.check_frame: true
 
-    # two_strands (paper figs. 3-4), scalp (Fibonacci cap) or file one of two_strands | scalp | file (read-only)
+    # two_strands (paper figs. 3-4), scalp (Fibonacci cap), file, or bundle (a disc of roots under the head, hanging free: figure 5) one of two_strands | scalp | file | bundle (read-only)
     groom.kind: "scalp"
     # Cem Yuksel .hair file, used when groom.kind is 'file' (read-only)
     groom.file: ""
@@ -53,6 +53,8 @@
     groom.curl_turns: 3.0
     # random seed of the groom (jitter of roots and lengths) range 0 .. 2.14748e+09 (read-only)
     groom.seed: 7
+    # radius of the disc of roots of groom.kind 'bundle' [m] range 0.001 .. 1 (read-only)
+    groom.bundle_radius: 0.02
     # particle radius r (collision and cohesion R = r_a + r_b) [m] range 1e-05 .. 0.05 (read-only)
     groom.hair_radius: 0.001
 
@@ -135,6 +137,15 @@
     # refined particles in total at most range 0 .. 1e+07 (read-only)
     adaptive.budget: 65536
 
+    # render strands drawn around each guide, interpolated from the nearest guides and gathered into clumps when wet (0 = none) range 0 .. 64 (read-only)
+    render.strands_per_guide: 10
+    # pull of a soaked render strand toward its clump guide at the tip (0 = interpolated only, 1 = onto the guide) range 0 .. 1
+    render.gather: 0.85
+    # publish hair/render_markers every n-th step (0 = never) range 0 .. 1000
+    render.markers_decimation: 0
+    # render strands drawn in hair/render_markers (evenly picked) range 0 .. 1e+06
+    render.markers_max_strands: 2000
+
     # file, spawn, connect, serve or none one of file | spawn | connect | serve | none (read-only)
     rerun.mode: "file"
     # recording file for rerun.mode 'file' (read-only)
@@ -147,3 +158,5 @@
     rerun.decimation: 6
     # strands logged per frame (evenly picked) range 0 .. 100000
     rerun.max_strands: 200
+    # render strands logged per frame, of the logged strands' (evenly picked) range 0 .. 1e+06
+    rerun.max_render_strands: 1000
