@@ -8,7 +8,9 @@ where strands bend away from each other, and the clumped lower part gets few, be
 density condition (density at i lower than at i + 1) fails.
 
 Writes ``docs/figure5.png`` (side view, guides grey, refined particles red) and prints the
-fractions. Run: ``.venv/bin/python scripts/figure5.py [--strands N] [--particles M]``
+fractions. Run: ``.venv/bin/python scripts/figure5.py [--strands N] [--particles M]``;
+``--groom bundle`` hangs the strands free from a disc of roots under the head instead (the
+scene where the paper's claim could hold: no strand lies on the head).
 """
 
 import argparse
@@ -43,10 +45,11 @@ def refined_arc(sim):
     return st.arc[index[~guides]]
 
 
-def run(strands, particles, seconds, wetness=1.0, extra=None):
-    """Wet scalp under motion; refined counts per half over the last second, and the sim."""
-    sim = HairSimulator({'groom.strands': strands, 'groom.particles_per_strand': particles,
-                         'wetness.initial': wetness, 'rerun.mode': 'none', **(extra or {})})
+def run(strands, particles, seconds, wetness=1.0, extra=None, groom='scalp'):
+    """Wet hair under motion; refined counts per half over the last second, and the sim."""
+    sim = HairSimulator({'groom.kind': groom, 'groom.strands': strands,
+                         'groom.particles_per_strand': particles, 'wetness.initial': wetness,
+                         'render.strands_per_guide': 0, 'rerun.mode': 'none', **(extra or {})})
     head_shake, head_nod = shake(25.0, 0.8), nod(10.0, 0.5)
     steps = int(seconds / DT)
     upper = lower = 0
@@ -75,8 +78,9 @@ def draw(sim, upper, lower, path):
     ax.add_patch(plt.Circle(sim.head.position[[0, 2]], sim.params['head.radius'],
                             color='#d9c2a7', zorder=0))
     total = max(upper + lower, 1)
-    ax.set_title(f'wet scalp, {sim.state.n_strands} x {sim.state.strand_count[0]}: refined '
-                 f'particles {100 * upper / total:.0f} % upper half, '
+    ax.set_title(f"wet {sim.params['groom.kind']}, {sim.state.n_strands} x "
+                 f'{sim.state.strand_count[0]}: refined particles '
+                 f'{100 * upper / total:.0f} % upper half, '
                  f'{100 * lower / total:.0f} % lower half', fontsize=9)
     ax.set_aspect('equal')
     ax.set_xlabel('x (m)')
@@ -93,15 +97,22 @@ def main():
     parser.add_argument('--particles', type=int, default=32)
     parser.add_argument('--seconds', type=float, default=6.0)
     parser.add_argument('--wetness', type=float, default=1.0)
+    parser.add_argument('--groom', choices=('scalp', 'bundle'), default='scalp',
+                        help='scalp: the default cap; bundle: strands hanging free from a disc')
     parser.add_argument('--set', nargs='*', default=[], metavar='NAME=VALUE',
                         help='more simulator parameters (numbers)')
     parser.add_argument('--out', default=os.path.join(DOCS, 'figure5.png'))
     a = parser.parse_args()
     extra = {k: float(v) for k, v in (item.split('=', 1) for item in a.set)}
-    upper, lower, sim = run(a.strands, a.particles, a.seconds, a.wetness, extra)
+    upper, lower, sim = run(a.strands, a.particles, a.seconds, a.wetness, extra, a.groom)
     total = max(upper + lower, 1)
     print(f'refined particles over the last second: {upper + lower} '
           f'(upper half {upper / total:.1%}, lower half {lower / total:.1%})')
+    st = sim.state
+    tips, roots = st.x[st.strand_offset + st.strand_count - 1], st.x[st.strand_offset]
+    length = st.rest_length.sum() / st.n_strands
+    print(f'tips {np.median(roots[:, 2] - tips[:, 2]):.3f} m below their roots (median) on '
+          f'strands {length:.3f} m long')
     draw(sim, upper, lower, a.out)
 
 

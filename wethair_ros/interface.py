@@ -18,6 +18,7 @@ HEAD_POSE = 'head_pose'
 WETNESS = 'wetness'
 POINTS = 'hair/points'
 MARKERS = 'hair/markers'
+RENDER_MARKERS = 'hair/render_markers'
 DIAGNOSTICS = '/diagnostics'
 RESET = '~/reset'
 
@@ -35,6 +36,10 @@ ENDPOINTS = (
              "vertex, expiring after 4 publish periods (1 s at least) unless refreshed; ns "
              "`head`: the head ellipsoid; a DELETEALL of ns `strands` first when their count "
              "shrinks"),
+    Endpoint(RENDER_MARKERS, 'publication', 'visualization_msgs/msg/MarkerArray',
+             'reliable, depth 1',
+             'render strands (off by default: `render.markers_decimation`): ns `strands`, '
+             'LINE_LIST markers of 100 render strands each coloured by saturation per vertex'),
     Endpoint(DIAGNOSTICS, 'publication', 'diagnostic_msgs/msg/DiagnosticArray',
              'reliable, depth 10',
              'every diagnostics.period (1 s), also during a longer step; status name '
