@@ -6,7 +6,7 @@
 
     # simulation steps per second (wall clock) [Hz] range 1 .. 1000
     rate_hz: 30.0
-    # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in substeps of 1/(rate_hz x substeps) range 1 .. 32
+    # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in whole substeps of 1/(rate_hz x substeps) range 1 .. 32
     substeps: 2
     # simulated time per step at most: beyond it (a machine that cannot hold rate_hz) the hair is carried with the head and the simulation falls behind the wall clock [s] range 0.001 .. 10
     max_step: 0.1

@@ -116,7 +116,7 @@ def test_a_slow_scene_nods_at_the_true_frequency(context, monkeypatch):
 
 
 def test_a_step_takes_the_substeps_the_real_time_needs(context, monkeypatch):
-    """Never longer than the nominal substep 1/(rate_hz x substeps), up to max_step."""
+    """Whole nominal substeps 1/(rate_hz x substeps), as many as the time needs, to max_step."""
     node = node_module.WetHairNode(context=context, parameter_overrides=[
         Parameter(k, value=v) for k, v in {**SCENE, 'max_step': 0.25}.items()])
     try:
@@ -137,7 +137,7 @@ def test_a_step_takes_the_substeps_the_real_time_needs(context, monkeypatch):
         nominal = 1 / 60
         assert taken == [(pytest.approx(1 / 30), 2), (pytest.approx(0.05), 3),
                          (pytest.approx(0.2), 12), (pytest.approx(0.25), 15)]
-        assert all(dt / n <= nominal + 1e-12 for dt, n in taken)
+        assert all(dt / n == pytest.approx(nominal) for dt, n in taken)
         assert node.sim.sim_time == pytest.approx(1 / 30 + 0.05 + 0.2 + 0.25)
     finally:
         node.destroy_node()

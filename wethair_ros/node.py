@@ -128,6 +128,7 @@ class WetHairNode(Node):
         self._stats = self.sim.stats()      # of the last finished step, for the diagnostics
         self._window = new_window()
         self._last_tick = time.monotonic()
+        self._owed = 0.0                    # real time (s) not simulated yet, < 1 substep
         self._previous_render_markers = None
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
@@ -398,11 +399,21 @@ class WetHairNode(Node):
     def _step(self):
         now = time.monotonic()
         wall, self._last_tick = now - self._last_tick, now
-        dt = min(max(wall, 1e-6), self.config['max_step'])
-        # Substeps no longer than the nominal one, 1 / (rate_hz x substeps): stable (README).
+        # Whole substeps of the nominal length 1 / (rate_hz x substeps), as many as the real
+        # time owed: DFTL's velocity carries a correction term that fits one substep length,
+        # and a length that changed from step to step kept soaked hair moving (p99 8 mm/s).
+        # The remainder (under half a substep) is owed to the next step; past max_step the
+        # simulation falls behind the wall clock instead of spiralling.
         nominal = 1.0 / (self.config['rate_hz'] * self.config['substeps'])
-        substeps = max(1, math.ceil(dt / nominal - 1e-9))
-        self._follow_poses(dt, wall, substeps)
+        self._owed += max(wall, 0.0)
+        substeps = max(1, round(self._owed / nominal))
+        cap = max(1, math.floor(self.config['max_step'] / nominal + 1e-9))
+        behind = substeps > cap
+        if behind:
+            substeps, self._owed = cap, cap * nominal
+        dt = substeps * nominal
+        self._owed -= dt
+        self._follow_poses(dt, behind, substeps)
         resets = self.sim.strand_resets
         self.sim.step(dt, substeps)
         if self.sim.strand_resets > resets:
@@ -418,7 +429,7 @@ class WetHairNode(Node):
             self._window['simulated'] += dt
         self._publish(self.sim.steps)
 
-    def _follow_poses(self, dt, wall, substeps):
+    def _follow_poses(self, dt, behind, substeps):
         """The head's path over this step: the stamped poses of the last ``dt`` seconds.
 
         A step that simulates less than the time since the last one (``max_step``) first
@@ -446,7 +457,7 @@ class WetHairNode(Node):
             self.sim.reset()
             self._warn('teleport', 'head_pose jumped further than pose.teleport_distance: '
                        'strands reset at the new pose')
-        elif wall > dt:
+        elif behind:
             self.sim.carry_to(*start)
         self.sim.set_head_path(*zip(*path))
 

@@ -78,7 +78,7 @@ PARAMETERS = (
     # --- node loop -------------------------------------------------------------------------
     P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
     P('substeps', 2, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
-      'the last one in substeps of 1/(rate_hz x substeps)', (1, 32)),
+      'the last one in whole substeps of 1/(rate_hz x substeps)', (1, 32)),
     P('max_step', 0.1, 'simulated time per step at most: beyond it (a machine that cannot hold '
       'rate_hz) the hair is carried with the head and the simulation falls behind the wall '
       'clock', (0.001, 10.0), unit='s'),
