@@ -41,7 +41,7 @@ printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
   replaced by the hard minimum distance of ``StrandSeparation``.
 * ``remapped``: the same ``A(q)`` with ``[R, h]`` mapped linearly onto ``[q0, h]``; continuous
   at both ends too, support ending at ``h``.
-* ``shifted_peak``, ``remapped_peak``: the readings with ``q(R) = h/2`` (METHOD.md §2). They
+* ``shifted_peak``, ``remapped_peak``: the readings with ``q(R) = h/2`` (docs/method.md §2). They
   put Akinci's *peak* at ``R``: ``C`` jumps from 0 to its maximum ``1 / (2 h^3)`` at contact,
   which is exactly where the minimum distance holds particles, so the force flickers between
   0 and its maximum. Available, not recommended.

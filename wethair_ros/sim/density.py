@@ -10,7 +10,7 @@ Two fields are filled in one pass:
   a particle has about 8 neighbours on its own strand, so this is dominated by the strand's own
   sampling (a lone straight strand at rest has ``rho = 5.25 m``).
 * ``density_other``: the same sum over particles of *other* strands only (no self term), the
-  part that measures how much hair is around (METHOD.md §2; used by the refinement test).
+  part that measures how much hair is around (docs/method.md §2; used by the refinement test).
 
 Each pair ``i, j`` is evaluated once and ``W`` (symmetric) added to both sums.
 

@@ -1,4 +1,4 @@
-"""Dynamic Follow-The-Leader on position-based dynamics (paper II, refs [6], [7]; METHOD.md §1).
+"""Dynamic Follow-The-Leader on position-based dynamics (paper II, refs [6], [7]; docs/method.md §1).
 
 One substep is three passes, each parallel over strands:
 

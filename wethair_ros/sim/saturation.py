@@ -1,7 +1,7 @@
 """Water that moves: absorption, transport along strands, dripping at the tips, drying.
 
 The paper gives each porous hair particle a saturation ``S`` in [0, 1] and raises it toward the
-tips of wet hair (fig. 1b); METHOD.md §4 adds what the literature does with it. Per particle
+tips of wet hair (fig. 1b); docs/method.md §4 adds what the literature does with it. Per particle
 ``i`` (all rates in 1/s, every step of length ``dt``):
 
 * Target (fig. 1b): the wetness command ``w`` sets ``T_i = w * arc_i ** tip_exponent``, roots
@@ -35,7 +35,7 @@ tips of wet hair (fig. 1b); METHOD.md §4 adds what the literature does with it.
   (its share of the strand: half of each neighbouring rest segment, roots and tips included) and
   ``c = water_per_metre`` kg/m (default: the dry mass of one mean segment per ``d0`` of strand,
   so that a soaked strand holds about its dry mass in water, matching ``mass_gain = 1``).
-* Mass, stiffness and damping follow ``S`` (METHOD.md §4): ``mass = mass_dry (1 + mass_gain
+* Mass, stiffness and damping follow ``S`` (docs/method.md §4): ``mass = mass_dry (1 + mass_gain
   S)``, ``stiffness_scale = 1 + stiffness_gain S``, ``damping_scale = 1 + damping_gain S``.
   ``S`` itself changes continuously in time, so these never jump.
 

@@ -240,14 +240,14 @@ class HairSimulator:
         self.water.run(st, self.wetness_target, dt, self._rates)
 
     def _dynamics(self, dt):
-        """DFTL substeps (METHOD.md §1) with the head moving from its pose to the target."""
+        """DFTL substeps (docs/method.md §1) with the head moving from its pose to the target."""
         p, st = self.params, self.state
         substeps = self._substeps
         h = dt / substeps
         separate = p['collision.strands']
         cohesive = self._cohesion_density()
         self.stage_ms['cohesion'] = 0.0
-        # Wet hair is stiffer and more damped (METHOD.md §4), smoothly with saturation.
+        # Wet hair is stiffer and more damped (docs/method.md §4), smoothly with saturation.
         np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
         np.minimum(self._stiffness, 0.999, out=self._stiffness)
         np.multiply(self.water.damping_scale, p['dynamics.damping'], out=self._damping)
