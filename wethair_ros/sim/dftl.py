@@ -1,4 +1,6 @@
-"""Dynamic Follow-The-Leader on position-based dynamics (paper II, refs [6], [7]; docs/method.md §1).
+"""Dynamic Follow-The-Leader on position-based dynamics (paper II, refs [6], [7]; method §1).
+
+docs/method.md holds the reading of the paper these passes follow.
 
 One substep is three passes, each parallel over strands:
 
