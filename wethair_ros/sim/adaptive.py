@@ -9,8 +9,9 @@ conditions of the paper hold:
    ``density_other`` is eq. 3 summed over particles of *other* strands only: the own-strand
    terms of eq. 3 measure the sampling, not the clumping (docs/method.md section 2). A
    particle with essentially no other-strand neighbours (``density_other[i] <=
-   density_eps``) is the sparsest possible and also passes; without this an isolated bent wet strand, whose ``density_other``
-   is 0 everywhere, would never refine, against the paper's figures 4 and 5;
+   density_eps``) is the sparsest possible and also passes; without this an isolated bent
+   wet strand, whose ``density_other`` is 0 everywhere, would never refine, against the
+   paper's figures 4 and 5;
 3. it is wet: ``saturation[i] > 0``.
 
 Curve (eq. 4, with the printed typo ``2t(1+t)`` corrected to ``2t(1-t)``):
