@@ -9,6 +9,14 @@ printed (the Akinci 2013 cohesion force has the same form). ``F_ji = -F_ij``; ea
 sums its own pair terms, computed with bitwise-identical operands from both sides, so the
 forces cancel to round-off.
 
+How it moves the hair (``CohesionPass.attract``, every substep, on the predicted positions,
+before the minimum distance): one implicit (backward Euler, diagonal) step, ``dx_i = w_i dt^2
+F_i / (1 + dt^2 K_i)`` with ``K_i = sum_j k_ij (w_i + w_j)``, ``k_ij = |F_ij| / (r - R)`` and
+``w = 1 / m`` (roots 0), plus the drag of the liquid bridges on the wet neighbours' relative
+displacement (``_bridge_drag``). An explicit force computed once a step and held over the
+substeps made soaked hair ring forever (it adds energy every step, and at p99 moved a particle
+1.3 R in a substep into the minimum-distance projection).
+
 * ``rho``: eq. 3's raw density is dominated by the particle's own strand (5.25 m for a straight
   strand at alpha = 4), so eq. 1 uses ``density.DensityPass.rho_cohesion = density / g``: eq.
   3 divided by the dimensionless kernel sum ``g`` of the groom at rest. Every particle starts

@@ -2,10 +2,11 @@
 
 One step, in the paper's order (each pass lives in the module named after its concept)::
 
-    cohesion (eqs. 1-2, on the density of the last step's end) -> saturation (water exchange
-    across strands, transport along them) -> DFTL substeps (predict, strand separation,
-    follow-the-leader + head, velocities) -> fault guard -> neighbours (spatial hash)
-    -> density (eq. 3) -> adaptive sampling (eq. 4) -> HairOutput
+    saturation (water exchange across strands, transport along them) -> DFTL substeps
+    (predict, cohesion: eqs. 1-2 as an implicit step on the predicted positions with the
+    density of the last step's end, strand separation, follow-the-leader + head, velocities)
+    -> fault guard -> neighbours (spatial hash) -> density (eq. 3) -> adaptive sampling
+    (eq. 4) -> HairOutput
 
 Data flows one way: inputs (head pose, wetness target, parameters) -> state -> output.
 """
