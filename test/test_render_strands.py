@@ -14,7 +14,7 @@ from wethair_ros.sim import groom as grooms
 from wethair_ros.sim.render_strands import (build_render_strands_reference, ROOT_SPREAD,
                                             RenderStrands)
 from wethair_ros.sim.simulator import HairSimulator
-from wethair_ros.sim.transforms import quat_from_axis_angle
+from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
 
 DT = 1.0 / 60.0
 SCENE = {'groom.strands': 60, 'groom.particles_per_strand': 12, 'render.strands_per_guide': 6}
@@ -101,6 +101,27 @@ def test_kernel_equals_the_numpy_reference_on_a_moving_wet_head():
     np.testing.assert_allclose(render.output.positions, ref_pos, rtol=0, atol=1e-12)
     np.testing.assert_allclose(render.output.saturation, ref_sat, rtol=0, atol=1e-12)
     assert ref_sat.max() > 0.5
+
+
+def test_kernel_equals_the_numpy_reference_with_guides_of_unequal_lengths():
+    """Guides of 6 .. 16 particles: points past a guide's tip read that tip."""
+    g = grooms.scalp_cap(80, 16, 0.25, 0.1)
+    rng = np.random.default_rng(5)
+    counts = rng.integers(6, 17, size=80).astype(np.int32)
+    keep = np.concatenate([np.arange(o, o + c) for o, c in zip(g.strand_offset, counts)])
+    offsets = (np.cumsum(counts) - counts).astype(np.int32)
+    axes = np.full(3, 0.101)
+    render = RenderStrands(g.rest_local[keep], offsets, counts, 7, scalp_axes=axes)
+    q = quat_from_axis_angle(np.array([0.2, 1.0, 0.3]), 0.7)
+    rot, trans = quat_to_matrix(q), np.array([0.01, -0.02, 0.03])
+    x = g.rest_local[keep] @ rot.T + trans + 0.01 * rng.standard_normal((keep.size, 3))
+    saturation = rng.uniform(size=keep.size)
+    for collide in (True, False):
+        out = render.build(x, saturation, offsets, counts, rot, trans, axes, collide, 0.85)
+        ref_pos, ref_sat = build_render_strands_reference(
+            render, x, saturation, offsets, counts, rot, trans, axes, collide, 0.85)
+        np.testing.assert_allclose(out.positions, ref_pos, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.saturation, ref_sat, rtol=0, atol=1e-12)
 
 
 def test_render_strands_follow_their_guides():

@@ -45,6 +45,7 @@ from numba import njit, prange
 ROOT_SPREAD = 0.5        # render roots within this x the nearest-guide distance of their guide
 NEIGHBOURS = 8           # guide roots considered around each guide (candidates for the 3)
 LENGTH_JITTER = 0.1      # render strands are 0 .. 10 % shorter than their guides
+FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}   # not nnan / ninf: output finite
 TIP_JITTER = 0.25        # tip offset, x the nearest-guide distance (standard deviation)
 LONE_SPACING = 0.004     # m: the "nearest-guide distance" of a groom with a single guide
 
@@ -210,6 +211,7 @@ class RenderStrands:
         count = np.maximum(p - drop, 2).astype(np.int32)
         first = (np.cumsum(count) - count).astype(np.int32)
         total = int(count.sum())
+        self._xs = np.empty((3, rest_local.shape[0]))     # scratch: the guides, transposed
         self.output = RenderOutput(
             positions=np.zeros((total, 3)), saturation=np.zeros(total),
             guide=self.guides[:, 0].copy(), curve_index=np.arange(total, dtype=np.int32),
@@ -230,34 +232,83 @@ class RenderStrands:
               collision_axes, collide, gather):
         """Rebuild every render strand from the guides' positions and saturation."""
         out = self.output
+        if self._xs.shape[1] != x.shape[0]:         # another particle count: not at a step
+            self._xs = np.empty((3, x.shape[0]))
         build_render_strands(x, saturation, strand_offset, strand_count, self.guides,
                              self.weights, self.offset, self.jitter, out.curve_offset,
                              out.curve_count, np.ascontiguousarray(rotation, dtype=np.float64),
                              np.ascontiguousarray(translation, dtype=np.float64),
                              np.ascontiguousarray(collision_axes, dtype=np.float64),
-                             bool(collide), float(gather), self.points, out.positions,
-                             out.saturation)
+                             bool(collide), float(gather), self.points, self._xs,
+                             out.positions, out.saturation)
         return out
 
 
-@njit(cache=True, parallel=True, fastmath=True)
+@njit(cache=True, inline='always')
+def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, u, gather, rot,
+                  trans, ia0, ia1, ia2, limit, out_flat, out_sat, j):
+    """Point ``j``: the guides' particles ``a0, a1, a2`` weighted, plus the offsets ``o``,
+    pulled, and pushed out of the head when inside it and below ``limit`` (0: never).
+
+    Branch free and on unsigned indices (no wraparound tests), so the loop over a strand's
+    points vectorises: ``xs, ys, zs`` are the guides' coordinates, ``out_flat``
+    the positions flattened.
+    """
+    cx = xs[a0]
+    cy = ys[a0]
+    cz = zs[a0]
+    bx = ox + w0 * cx + w1 * xs[a1] + w2 * xs[a2]
+    by = oy + w0 * cy + w1 * ys[a1] + w2 * ys[a2]
+    bz = oz + w0 * cz + w1 * zs[a1] + w2 * zs[a2]
+    s = w0 * saturation[a0] + w1 * saturation[a1] + w2 * saturation[a2]
+    pull = min(max(gather * s * (2.0 - s) * u * (2.0 - u), 0.0), 1.0)
+    qx = bx + pull * (cx - bx)
+    qy = by + pull * (cy - by)
+    qz = bz + pull * (cz - bz)
+    dx = qx - trans[0]
+    dy = qy - trans[1]
+    dz = qz - trans[2]
+    # Head frame R^T (q - t), scaled by the semi-axes: inside when below 1.
+    lx = (rot[0, 0] * dx + rot[1, 0] * dy + rot[2, 0] * dz) * ia0
+    ly = (rot[0, 1] * dx + rot[1, 1] * dy + rot[2, 1] * dz) * ia1
+    lz = (rot[0, 2] * dx + rot[1, 2] * dy + rot[2, 2] * dz) * ia2
+    inside = lx * lx + ly * ly + lz * lz
+    scale = 1.0 / np.sqrt(max(inside, 1e-18))
+    push = (inside > 1e-18) & (inside < limit)      # onto the ellipsoid, along the ray
+    i = np.uint64(3) * j
+    out_flat[i] = trans[0] + dx * scale if push else qx
+    out_flat[i + np.uint64(1)] = trans[1] + dy * scale if push else qy
+    out_flat[i + np.uint64(2)] = trans[2] + dz * scale if push else qz
+    out_sat[j] = s
+
+
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def build_render_strands(x, saturation, strand_offset, strand_count, guides, weights, offset,
                          jitter, out_offset, out_count, rot, trans, axes, collide, gather,
-                         points, out_pos, out_sat):
+                         points, xs, out_pos, out_sat):
     """Render strand points from the guides (formulas in the module docstring).
 
     Point ``k`` reads particle ``k`` of each guide (``min(k, count - 1)``: a shorter guide
     ends at its tip), so there is no resampling along the strands: three weighted sums per
-    point, the pull, and the head test.
+    point, the pull, and the head test. ``xs`` (3, particles) is scratch: the guide positions
+    transposed, so a strand reads each coordinate contiguously. Up to the shortest of its
+    three guides a strand needs no clamping (all of it when the guides have equal counts).
     """
-    n = guides.shape[0]
+    for i in prange(x.shape[0]):
+        xs[0, i] = x[i, 0]
+        xs[1, i] = x[i, 1]
+        xs[2, i] = x[i, 2]
+    out_flat = out_pos.reshape(-1)
+    X = xs[0]
+    Y = xs[1]
+    Z = xs[2]
     ia0 = 1.0 / axes[0]
     ia1 = 1.0 / axes[1]
     ia2 = 1.0 / axes[2]
-    outer2 = max(axes[0], max(axes[1], axes[2])) ** 2    # beyond this radius: outside
+    limit = 1.0 if collide else 0.0
     step = 1.0 / (points - 1)
-    for r in prange(n):
-        # The head-frame offsets in the world: rotated by the head.
+    for r in prange(guides.shape[0]):
+        # The head-frame offsets in the world: rotated by the head, once per strand.
         ox = rot[0, 0] * offset[r, 0] + rot[0, 1] * offset[r, 1] + rot[0, 2] * offset[r, 2]
         oy = rot[1, 0] * offset[r, 0] + rot[1, 1] * offset[r, 1] + rot[1, 2] * offset[r, 2]
         oz = rot[2, 0] * offset[r, 0] + rot[2, 1] * offset[r, 1] + rot[2, 2] * offset[r, 2]
@@ -266,45 +317,26 @@ def build_render_strands(x, saturation, strand_offset, strand_count, guides, wei
         jz = rot[2, 0] * jitter[r, 0] + rot[2, 1] * jitter[r, 1] + rot[2, 2] * jitter[r, 2]
         g0, g1, g2 = guides[r, 0], guides[r, 1], guides[r, 2]
         w0, w1, w2 = weights[r, 0], weights[r, 1], weights[r, 2]
-        s0, s1, s2 = strand_offset[g0], strand_offset[g1], strand_offset[g2]
-        e0, e1, e2 = strand_count[g0] - 1, strand_count[g1] - 1, strand_count[g2] - 1
-        first = out_offset[r]
-        for k in range(out_count[r]):
+        s0 = np.uint64(strand_offset[g0])
+        s1 = np.uint64(strand_offset[g1])
+        s2 = np.uint64(strand_offset[g2])
+        e0 = np.uint64(strand_count[g0] - 1)
+        e1 = np.uint64(strand_count[g1] - 1)
+        e2 = np.uint64(strand_count[g2] - 1)
+        first = np.uint64(out_offset[r])
+        count = np.uint64(out_count[r])
+        plain = min(count, min(e0, min(e1, e2)) + np.uint64(1))
+        u = 0.0
+        for k in range(plain):                      # no guide has ended yet
+            _render_point(X, Y, Z, saturation, s0 + k, s1 + k, s2 + k, w0, w1, w2, ox + u * jx,
+                          oy + u * jy, oz + u * jz, u, gather, rot, trans, ia0, ia1, ia2,
+                          limit, out_flat, out_sat, first + k)
+            u += step
+        for k in range(plain, count):               # a guide has ended: its tip
             u = k * step
-            a0 = s0 + min(k, e0)
-            a1 = s1 + min(k, e1)
-            a2 = s2 + min(k, e2)
-            cx = x[a0, 0]
-            cy = x[a0, 1]
-            cz = x[a0, 2]
-            bx = ox + u * jx + w0 * cx + w1 * x[a1, 0] + w2 * x[a2, 0]
-            by = oy + u * jy + w0 * cy + w1 * x[a1, 1] + w2 * x[a2, 1]
-            bz = oz + u * jz + w0 * cz + w1 * x[a1, 2] + w2 * x[a2, 2]
-            s = w0 * saturation[a0] + w1 * saturation[a1] + w2 * saturation[a2]
-            pull = min(max(gather * s * (2.0 - s) * u * (2.0 - u), 0.0), 1.0)
-            qx = bx + pull * (cx - bx)
-            qy = by + pull * (cy - by)
-            qz = bz + pull * (cz - bz)
-            if collide:
-                dx = qx - trans[0]
-                dy = qy - trans[1]
-                dz = qz - trans[2]
-                if dx * dx + dy * dy + dz * dz < outer2:
-                    # Head frame R^T (q - t), scaled by the semi-axes: inside when below 1.
-                    lx = (rot[0, 0] * dx + rot[1, 0] * dy + rot[2, 0] * dz) * ia0
-                    ly = (rot[0, 1] * dx + rot[1, 1] * dy + rot[2, 1] * dz) * ia1
-                    lz = (rot[0, 2] * dx + rot[1, 2] * dy + rot[2, 2] * dz) * ia2
-                    inside = lx * lx + ly * ly + lz * lz
-                    if 1e-18 < inside < 1.0:            # onto the ellipsoid, along the ray
-                        scale = 1.0 / np.sqrt(inside)
-                        qx = trans[0] + dx * scale
-                        qy = trans[1] + dy * scale
-                        qz = trans[2] + dz * scale
-            j = first + k
-            out_pos[j, 0] = qx
-            out_pos[j, 1] = qy
-            out_pos[j, 2] = qz
-            out_sat[j] = s
+            _render_point(X, Y, Z, saturation, s0 + min(k, e0), s1 + min(k, e1), s2 + min(k, e2),
+                          w0, w1, w2, ox + u * jx, oy + u * jy, oz + u * jz, u, gather, rot,
+                          trans, ia0, ia1, ia2, limit, out_flat, out_sat, first + k)
 
 
 def build_render_strands_reference(render, x, saturation, strand_offset, strand_count,
