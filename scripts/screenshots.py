@@ -5,9 +5,11 @@ still so the hair settles: dry strands fall apart, wet ones clump and bend at th
 adaptive sampling adds its red Bezier particles. ``RerunLogger`` writes the recording with the
 node's default blueprint and ``/work/shared/tools/rerun-screenshot`` renders its last frame::
 
-    docs/rerun_dry.png       wetness 0
-    docs/rerun_wet.png       wetness 1, adaptive sampling on
-    docs/rerun_dry_wet.png   the two side by side
+    docs/<prefix>_dry.png       wetness 0
+    docs/<prefix>_wet.png       wetness 1, adaptive sampling on
+    docs/<prefix>_dry_wet.png   the two side by side
+
+(the README shows ``--prefix render``).
 
 Run: ``.venv/bin/python scripts/screenshots.py [--strands N] [--seconds 3] [--keep DIR]``
 (the node's default scene unless told otherwise; a minute or two on two cores; the
