@@ -247,8 +247,10 @@ class RenderStrands:
 @njit(cache=True, inline='always')
 def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, u, gather, rot,
                   trans, ia0, ia1, ia2, limit, out_flat, out_sat, j):
-    """Point ``j``: the guides' particles ``a0, a1, a2`` weighted, plus the offsets ``o``,
-    pulled, and pushed out of the head when inside it and below ``limit`` (0: never).
+    """Point ``j`` of a render strand, from the guides' particles ``a0, a1, a2``.
+
+    The particles weighted, plus the offsets ``o``, pulled, and pushed out of the head when
+    inside it and below ``limit`` (0: never).
 
     Branch free and on unsigned indices (no wraparound tests), so the loop over a strand's
     points vectorises: ``xs, ys, zs`` are the guides' coordinates, ``out_flat``
