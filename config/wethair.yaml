@@ -94,6 +94,8 @@
 
     # density support alpha * d0 (eq. 3) range 0.5 .. 16
     density.alpha: 4.0
+    # eq. 3 by exact pair sums, or its other-strand part from a splatted volume (faster, a few % off) one of pairs | volume
+    density.method: "pairs"
 
     # cohesion between wet strands (eq. 1)
     cohesion.enabled: true

@@ -129,6 +129,13 @@ def isolated_kernel_sum(rest, strand_offset, strand_count, h):
     return g
 
 
+def check_reference(reference):
+    """``reference`` if it is one of ``REFERENCES``, else ``ValueError``."""
+    if reference not in REFERENCES:
+        raise ValueError(f'reference must be one of {REFERENCES}')
+    return reference
+
+
 class DensityPass:
     """Eq. 3 every step.
 
@@ -136,10 +143,10 @@ class DensityPass:
     uses, see the module docstring). All buffers are allocated here, none in ``run``.
     """
 
+    method = 'pairs'    # density.method
+
     def __init__(self, state, h, reference='rest'):
-        if reference not in REFERENCES:
-            raise ValueError(f'reference must be one of {REFERENCES}')
-        self.reference = reference
+        self.reference = check_reference(reference)
         self.grid = SpatialHash(state.n, h, slabs=SLABS)
         self.rho_cohesion = np.zeros(state.n)
         self.sorted_mass = np.zeros(state.n)

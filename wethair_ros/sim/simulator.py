@@ -25,9 +25,11 @@ from .head import Head
 from .render_strands import RenderStrands
 from .saturation import SaturationPass, WetnessRates
 from .state import HairState
+from .volume import VolumePass
 from .. import parameters
 
 MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
+DENSITY_PASSES = {'pairs': DensityPass, 'volume': VolumePass}   # density.method
 STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
@@ -65,7 +67,7 @@ class HairSimulator:
         self.water = SaturationPass(self.state)
         st = self.state
         st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
-        self.density_pass = DensityPass(st, p['density.alpha'] * st.d0)
+        self.density_pass = None   # made by _apply_params, after density.method
         self.cohesion = CohesionPass(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
                                      delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
                                      s_mean=p['cohesion.s_mean'])
@@ -138,8 +140,11 @@ class HairSimulator:
         self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
         self.threads = kernel_threads(p['threads'])
         self._collide = bool(self.groom.collide_with_head)
-        if self.density_pass.h != p['density.alpha'] * st.d0:
-            self.density_pass.set_support(st, p['density.alpha'] * st.d0)
+        h = p['density.alpha'] * st.d0
+        if getattr(self.density_pass, 'method', None) != p['density.method']:
+            self.density_pass = DENSITY_PASSES[p['density.method']](st, h)
+        elif self.density_pass.h != h:
+            self.density_pass.set_support(st, h)
         self.cohesion.configure(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
                                 delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
                                 s_mean=p['cohesion.s_mean'])
@@ -160,8 +165,7 @@ class HairSimulator:
         st.v[:] = 0.0
         st.force[:] = 0.0
         st.correction[:] = 0.0
-        self._timed('neighbours', self.density_pass.grid.build, st.x, st.n)
-        self._timed('density', self.density_pass.run, st, self.density_pass.grid)
+        self._density()
         self.sampler.reset()
         self._refine()
 
@@ -207,12 +211,19 @@ class HairSimulator:
         self._guard()
         # Density on the moved particles: refinement, the published fields and the next
         # step's cohesion all describe the positions they go out with.
-        self._timed('neighbours', self.density_pass.grid.build, st.x, st.n)
-        self._timed('density', self.density_pass.run, st, self.density_pass.grid)
+        self._density()
         self._timed('adaptive', self._refine)
         self.step_ms = (time.perf_counter() - t_start) * 1e3
         self.steps += 1
         self.sim_time += dt
+
+    def _density(self):
+        """Eq. 3 on the current positions: the grid (neighbour stage), then the pass."""
+        st, grid = self.state, self.density_pass.grid
+        if isinstance(self.density_pass, VolumePass):
+            grid.set_frame(self.head.matrix(), self.head.position)   # anchored to the head
+        self._timed('neighbours', grid.build, st.x, st.n)
+        self._timed('density', self.density_pass.run, st, grid)
 
     def _timed(self, stage, fn, *args):
         t0 = time.perf_counter()

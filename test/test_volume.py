@@ -1,0 +1,142 @@
+"""Eq. 3 from the splatted volume (``density.method = volume``) against the exact pair pass."""
+
+import numba
+import numpy as np
+import pytest
+
+from conftest import vigorous_pose
+from test_density import make_state, random_strands
+from wethair_ros.sim.density import DensityPass
+from wethair_ros.sim.simulator import HairSimulator
+from wethair_ros.sim.volume import compare, relative_error, VolumePass
+
+
+def exact_fields(st, h):
+    """``(density, density_other)`` of the pair pass on ``st.x``."""
+    DensityPass(st, h).run(st)
+    return st.density.copy(), st.density_other.copy()
+
+
+def volume_fields(st, h, rot=np.eye(3), trans=np.zeros(3)):
+    """``(density, density_other)`` of the volume pass on ``st.x``, grid in the given frame."""
+    vol = VolumePass(st, h)
+    vol.grid.set_frame(rot, trans)
+    vol.run(st)
+    return st.density.copy(), st.density_other.copy()
+
+
+@pytest.fixture(scope='module')
+def shaken():
+    """A wet 300 x 16 scalp after half a second of the vigorous shake, volume method."""
+    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
+                         'wetness.initial': 1.0, 'rerun.mode': 'none',
+                         'density.method': 'volume'})
+    for k in range(30):
+        sim.set_head_pose(*vigorous_pose((k + 1) / 60))
+        sim.step(1 / 60)
+    return sim
+
+
+@pytest.fixture(scope='module')
+def random_state():
+    rng = np.random.default_rng(3)
+    x, counts = random_strands(rng, 600, 16, 0.12, 0.004)
+    return make_state(x, counts), 0.016
+
+
+def test_random_state_matches_the_pair_sum(random_state):
+    st, h = random_state
+    rho, other = exact_fields(st, h)
+    est = volume_fields(st, h)
+    stats = compare(rho, other, *est, st.strand_offset, st.strand_count)
+    assert stats['other_median'] < 0.06 and stats['other_p95'] < 0.3, stats
+    assert stats['density_median'] < 0.05 and stats['density_p95'] < 0.15, stats
+    assert stats['refine_alike'] >= 0.85, stats
+
+
+def test_shaken_scalp_matches_the_pair_sum(shaken):
+    sim = shaken
+    st = sim.state
+    est = st.density.copy(), st.density_other.copy()   # the simulator's own volume pass
+    rho, other = exact_fields(st, sim.density_pass.h)
+    stats = compare(rho, other, *est, st.strand_offset, st.strand_count)
+    assert stats['other_median'] < 0.06 and stats['other_p95'] < 0.13, stats
+    assert stats['density_median'] < 0.06 and stats['density_p95'] < 0.13, stats
+    assert stats['refine_alike'] >= 0.85, stats
+
+
+def test_scalp_at_rest_matches_and_rho_cohesion_is_the_mass():
+    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
+                         'rerun.mode': 'none', 'density.method': 'volume'})
+    st = sim.state
+    np.testing.assert_allclose(sim.density_pass.rho_cohesion, st.mass, rtol=1e-9)
+    est = st.density.copy(), st.density_other.copy()
+    rho, other = exact_fields(st, sim.density_pass.h)
+    stats = compare(rho, other, *est, st.strand_offset, st.strand_count)
+    assert stats['other_median'] < 0.06 and stats['other_p95'] < 0.12, stats
+
+
+def test_own_strand_part_is_exact(shaken):
+    st = shaken.state
+    own = st.density - st.density_other
+    rho, other = exact_fields(st, shaken.density_pass.h)
+    np.testing.assert_allclose(own, rho - other, rtol=1e-12, atol=0.0)
+
+
+def test_translation_with_the_head_frame_changes_nothing(random_state):
+    st, h = random_state
+    base = volume_fields(st, h)[1]
+    cell = VolumePass(st, h).grid.cell_size
+    shift = np.array([0.3, 0.45, 0.2]) * cell
+    x0 = st.x.copy()
+    st.x[:] = x0 + shift
+    anchored = volume_fields(st, h, trans=shift)[1]
+    loose = volume_fields(st, h)[1]            # grid left behind: cells cut the hair elsewhere
+    st.x[:] = x0
+    keep = base > 0.01 * np.median(base)
+    assert np.median(relative_error(anchored, base)) < 1e-9
+    assert np.median(relative_error(loose, base)) > 100 * np.median(
+        relative_error(anchored, base)) + 1e-4
+    assert keep.mean() > 0.5
+
+
+def test_nan_and_far_particles_stay_local(random_state):
+    st, h = random_state
+    x0 = st.x.copy()
+    clean = volume_fields(st, h)
+    st.x[5] = np.nan
+    st.x[40] = [1e6, -1e6, 1e9]
+    st.x[41] = [np.inf, 0.0, 0.0]
+    rho, other = volume_fields(st, h)
+    st.x[:] = x0
+    assert np.all(np.isfinite(rho)) and np.all(np.isfinite(other))
+    for i in (5, 40, 41):
+        assert other[i] == 0.0 and rho[i] >= st.mass[i]
+    far = np.linalg.norm(x0 - x0[[5, 40, 41]][:, None], axis=2).min(axis=0) > 3 * h
+    np.testing.assert_array_equal(other[far], clean[1][far])
+
+
+def test_one_and_two_threads_agree(random_state):
+    st, h = random_state
+    caller = numba.get_num_threads()
+    try:
+        numba.set_num_threads(1)
+        one = volume_fields(st, h)
+        numba.set_num_threads(min(2, numba.config.NUMBA_NUM_THREADS))
+        two = volume_fields(st, h)
+    finally:
+        numba.set_num_threads(caller)
+    np.testing.assert_array_equal(one[0], two[0])
+    np.testing.assert_array_equal(one[1], two[1])
+
+
+def test_method_switches_live():
+    sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8,
+                         'rerun.mode': 'none'})
+    assert isinstance(sim.density_pass, DensityPass) and sim.density_pass.method == 'pairs'
+    sim.update_params({'density.method': 'volume'})
+    assert isinstance(sim.density_pass, VolumePass)
+    sim.step(1 / 30)
+    assert np.all(np.isfinite(sim.state.density))
+    with pytest.raises(ValueError):
+        sim.update_params({'density.method': 'grid'})

@@ -1,0 +1,313 @@
+"""Eq. 3 from a volume: ``density.method = volume`` (docs/method.md §5).
+
+The pair pass (``density.py``) costs particles x neighbours, which grows with the square of the
+hair per area. Here the other-strand part of eq. 3 comes from a grid instead:
+
+1. every particle splats its mass once into the 27 cells around it with quadratic B-spline
+   weights ``w_c(x)`` (separable, a partition of unity, cell-centred nodes);
+2. every particle gathers the field with the same weights, ``G_i = sum_c w_c(x_i) M_c``, so
+   particle ``j`` contributes ``m_j K(x_i, x_j)``, ``K = sum_c w_c(x_i) w_c(x_j)``;
+3. its own strand's share of ``G_i`` is taken out exactly (``K`` of the strand's particles
+   within ``+-grid_window`` indices, which covers the support of ``K`` along a strand), and
+   ``density_other = C (G_i - own_i)`` with ``C = (8 pi / 15) h^3 / cell^3``: ``K`` integrates
+   to ``cell^3`` over space and ``W`` of eq. 3 to ``8 pi h^3 / 15``, so the estimate equals
+   eq. 3 in expectation for hair spread evenly in 3D (the normalisation is analytic, no
+   calibration run);
+4. ``density`` = the own strand's eq. 3, exact: the pair sum over the strand's particles
+   within ``+-own_window = ceil(h / shortest rest segment)`` indices and within ``h`` (all of
+   them on a strand that does not fold back within ``h``), plus ``density_other``.
+
+The grid is dense, anchored in the head frame (positions are taken to the head frame before
+the splat: the estimate moves with the head instead of sliding across cells, which would
+change it by ~7 % per half cell), over the box the hair can reach (roots' box plus the longest
+strand, plus 2 cells), at most ``MAX_CELLS`` cells: allocated once per support, bounded however
+far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
+(its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
+
+Race-free and deterministic: the splat sorts particles by their x column (counting sort) and
+adds them in three phases of columns 3 apart, whose 3-column stencils never overlap; the
+gather and the own-strand terms are per particle. Threads do not change a bit of the result.
+
+Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s), cells
+of 0.6 h, against the pair pass (``scripts/measure_volume.py``): see the README, "Density,
+eq. 3", for the numbers and the CPU.
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .density import check_reference, DensityPass
+
+CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
+MAX_CELLS = 1 << 22          # the dense box holds at most this many cells (32 MiB)
+MARGIN_CELLS = 2
+
+
+@njit(cache=True, parallel=True)
+def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside):
+    """Head-frame stencil of every particle: lowest cell ``base`` and 3 x 3 weights.
+
+    ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
+    nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the box or not
+    finite: ``inside`` False, nothing splatted. ``padded`` (see ``stencil_overlap``): the
+    weights again between zeros, all zero outside.
+    """
+    for i in prange(n):
+        ok = True
+        for a in range(3):
+            local = ((x[i, 0] - trans[0]) * rot[0, a] + (x[i, 1] - trans[1]) * rot[1, a]
+                     + (x[i, 2] - trans[2]) * rot[2, a])
+            u = (local - origin[a]) * inv_cell
+            if not (u >= 1.0 and u < dims[a] - 1.0):     # also False for NaN
+                ok = False
+                base[i, a] = 0
+                continue
+            c = math.floor(u)
+            f = u - c - 0.5
+            base[i, a] = np.int64(c) - 1
+            weights[i, a, 0] = 0.5 * (0.5 - f) ** 2
+            weights[i, a, 1] = 0.75 - f * f
+            weights[i, a, 2] = 0.5 * (0.5 + f) ** 2
+        inside[i] = ok
+        for a in range(3):
+            padded[i, a, :] = 0.0
+            if ok:
+                padded[i, a, 3:6] = weights[i, a]
+
+
+@njit(cache=True)
+def sort_columns(n, base, inside, nx, start, order):
+    """Counting sort of the inside particles by x column: ``order[start[c]:start[c + 1]]``."""
+    start[:] = 0
+    for i in range(n):
+        if inside[i]:
+            start[base[i, 0] + 1] += 1
+    for c in range(nx):
+        start[c + 1] += start[c]
+    fill = start[:nx].copy()
+    for i in range(n):
+        if inside[i]:
+            order[fill[base[i, 0]]] = i
+            fill[base[i, 0]] += 1
+
+
+@njit(cache=True, parallel=True)
+def splat(mass, base, weights, start, order, dims, field):
+    """Masses into ``field`` (nx, ny, nz), columns 3 apart at a time (no two threads meet)."""
+    nx = dims[0]
+    flat = field.ravel()
+    for k in prange(flat.size):
+        flat[k] = 0.0
+    for phase in range(3):
+        for g in prange((nx - phase + 2) // 3):
+            c = phase + 3 * g
+            for k in range(start[c], start[c + 1]):
+                i = order[k]
+                bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+                for a in range(3):
+                    wa = mass[i] * weights[i, 0, a]
+                    for b in range(3):
+                        wab = wa * weights[i, 1, b]
+                        for d in range(3):
+                            field[bx + a, by + b, bz + d] += wab * weights[i, 2, d]
+
+
+@njit(cache=True, inline='always')
+def stencil_overlap(base, weights, padded, i, j):
+    """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product of three dot products.
+
+    Branch-free: ``padded[j, a]`` holds ``j``'s weights at 3..5 between zeros, and the cell
+    offset is clamped to +-3, where the stencils no longer meet.
+    """
+    k = 1.0
+    for a in range(3):
+        d = 3 - min(3, max(-3, base[j, a] - base[i, a]))
+        k *= (weights[i, a, 0] * padded[j, a, np.uint64(d)]
+              + weights[i, a, 1] * padded[j, a, np.uint64(d + 1)]
+              + weights[i, a, 2] * padded[j, a, np.uint64(d + 2)])
+    return k
+
+
+@njit(cache=True, parallel=True)
+def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, field, scale,
+           h, own_window, grid_window, density, density_other):
+    """Per particle: the gathered field less its own strand's share, plus eq. 3 of the strand.
+
+    One strand per iteration, so the pairs of a strand (each evaluated once, added to both)
+    stay in memory that iteration owns: ``density`` collects the strand's eq. 3 and
+    ``density_other`` its share of the field before the last loop turns them into the fields.
+    """
+    inv_h2 = 1.0 / (h * h)
+    for s in prange(strand_offset.size):
+        first = strand_offset[s]
+        end = first + strand_count[s]
+        for i in range(first, end):
+            density[i] = 0.0
+            density_other[i] = 0.0
+        for i in range(first, end):
+            own = mass[i] * stencil_overlap(base, weights, padded, i, i)
+            for j in range(np.uint64(i + 1), np.uint64(min(end, i + grid_window + 1))):
+                k = stencil_overlap(base, weights, padded, i, j)
+                own += mass[j] * k
+                density_other[j] += mass[i] * k
+            density_other[i] += own
+            rho = mass[i]                            # W(0) = 1
+            for j in range(np.uint64(i + 1), np.uint64(min(end, i + own_window + 1))):
+                dx = x[j, 0] - x[i, 0]
+                dy = x[j, 1] - x[i, 1]
+                dz = x[j, 2] - x[i, 2]
+                f = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_h2
+                w = f if f > 0.0 else 0.0            # NaN distance: 0
+                rho += mass[j] * w
+                density[j] += mass[i] * w
+            density[i] += rho
+        for i in range(first, end):
+            g = 0.0
+            if inside[i]:
+                bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+                for a in range(3):
+                    for b in range(3):
+                        wab = weights[i, 0, a] * weights[i, 1, b]
+                        for d in range(3):
+                            g += wab * weights[i, 2, d] * field[bx + a, by + b, bz + d]
+            other = scale * (g - density_other[i])
+            if not other > 0.0:                      # rounding below 0; outside the box
+                other = 0.0
+            density_other[i] = other
+            density[i] += other
+
+
+class VolumeGrid:
+    """The dense head-frame grid and each particle's stencil; ``build`` locates, ``splat`` fills.
+
+    Stands where ``DensityPass`` has its spatial hash: the simulator builds it as the
+    neighbour stage.
+    """
+
+    def __init__(self, state, cell_factor=CELL_FACTOR):
+        n = state.n
+        self.cell_factor = float(cell_factor)
+        self.base = np.zeros((n, 3), dtype=np.int64)
+        self.weights = np.zeros((n, 3, 3))
+        self.padded = np.zeros((n, 3, 9))
+        self.inside = np.zeros(n, dtype=np.bool_)
+        self.order = np.zeros(n, dtype=np.int64)
+        self.rot = np.eye(3)
+        self.trans = np.zeros(3)
+        roots = state.rest_local[state.strand_offset]
+        self.reach = float(max(state.rest_length[o + 1:o + c].sum()
+                               for o, c in zip(state.strand_offset, state.strand_count)))
+        self.lo = roots.min(axis=0) - self.reach
+        self.hi = roots.max(axis=0) + self.reach
+        self.cell_size = 0.0
+        self.x = None
+        self.n = 0
+
+    def set_cell_size(self, h):
+        """Cells of ``cell_factor * h`` over the reachable box (allocates: per support)."""
+        cell = self.cell_factor * float(h)
+        extent = self.hi - self.lo + 2 * MARGIN_CELLS * cell
+        while np.prod(np.ceil(extent / cell)) > MAX_CELLS:   # far-reaching grooms: clip
+            extent *= 0.9
+        centre = 0.5 * (self.lo + self.hi)
+        self.dims = np.ceil(extent / cell).astype(np.int64)
+        self.origin = centre - 0.5 * self.dims * cell
+        self.cell_size = cell
+        self.inv_cell = 1.0 / cell
+        self.field = np.zeros(tuple(self.dims))
+        self.start = np.zeros(self.dims[0] + 1, dtype=np.int64)
+
+    def set_frame(self, rot, trans):
+        """Head pose (rotation head -> world, position): the grid moves with it."""
+        self.rot[:] = rot
+        self.trans[:] = trans
+
+    def build(self, x, n=None):
+        """Stencils of the first ``n`` rows of ``x`` and their sort by column (no allocation)."""
+        n = x.shape[0] if n is None else int(n)
+        locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
+               self.weights, self.padded, self.inside)
+        sort_columns(n, self.base, self.inside, self.dims[0], self.start, self.order)
+        self.x = x
+        self.n = n
+
+    def splat(self, mass):
+        """Masses of the built particles into ``field``."""
+        splat(mass, self.base, self.weights, self.start, self.order, self.dims, self.field)
+
+
+class VolumePass(DensityPass):
+    """Eq. 3 with the other-strand part from ``VolumeGrid``; the same fields as ``DensityPass``.
+
+    ``rho_cohesion`` divides by the rest-shape sum of this same estimate, so it is ``m`` at
+    rest as with the pair pass.
+    """
+
+    method = 'volume'   # density.method
+
+    def __init__(self, state, h, reference='rest', cell_factor=CELL_FACTOR):
+        self.state = state
+        self.reference = check_reference(reference)
+        self.grid = VolumeGrid(state, cell_factor)
+        self.rho_cohesion = np.zeros(state.n)
+        self.kernel_sum = np.zeros(state.n)
+        segments = state.rest_length[state.rest_length > 0]
+        self.shortest = float(segments.min()) if segments.size else 1.0
+        self.longest_strand = int(state.strand_count.max())
+        self.set_support(state, h)
+
+    def set_support(self, state, h):
+        """Support ``h``: the scale and windows, then the grid and rest-shape normalisation."""
+        cell = self.grid.cell_factor * float(h)
+        self.scale = 8.0 * math.pi / 15.0 * float(h) ** 3 / cell ** 3
+        self.own_window = min(self.longest_strand, math.ceil(float(h) / self.shortest))
+        reach = 3.0 * math.sqrt(3.0) * cell                  # support of K
+        self.grid_window = min(self.longest_strand, math.ceil(reach / self.shortest))
+        rot, trans = self.grid.rot.copy(), self.grid.trans.copy()
+        self.grid.set_frame(np.eye(3), np.zeros(3))          # the rest shape is head frame
+        super().set_support(state, h)
+        self.grid.set_frame(rot, trans)
+
+    def _evaluate(self, n, mass, strand, grid, density, density_other):
+        st = self.state
+        grid.splat(mass)
+        gather(grid.x, mass, st.strand_offset, st.strand_count, grid.base, grid.weights,
+               grid.padded, grid.inside, grid.field, self.scale, self.h, self.own_window,
+               self.grid_window, density, density_other)
+
+    def run(self, state, grid=None):
+        """Locate ``state.x`` in the grid (unless ``grid`` is built on it) and evaluate."""
+        grid = self.grid if grid is None else grid
+        if grid is not self.grid or grid.x is not state.x:
+            self.grid.build(state.x, state.n)
+        self._evaluate(state.n, state.mass, state.strand, self.grid, state.density,
+                       state.density_other)
+        np.divide(state.density, self.kernel_sum, out=self.rho_cohesion)
+
+
+def relative_error(estimate, exact, floor=0.01):
+    """``|estimate / exact - 1|`` where ``exact`` exceeds ``floor`` x its median."""
+    keep = exact > floor * np.median(exact[exact > 0]) if np.any(exact > 0) else exact > 0
+    return np.abs(estimate[keep] / exact[keep] - 1.0)
+
+
+def refinement_agreement(exact, estimate, strand_offset, strand_count):
+    """Share of consecutive guides where ``rho_i < rho_{i+1}`` is decided alike."""
+    nxt = np.ones(exact.size, dtype=bool)
+    nxt[strand_offset + strand_count - 1] = False            # the last has no next
+    i = np.nonzero(nxt)[0]
+    return float(np.mean((exact[i] < exact[i + 1]) == (estimate[i] < estimate[i + 1])))
+
+
+def compare(density, other, density_est, other_est, strand_offset, strand_count):
+    """Median and p95 relative errors of both fields and the refinement agreement."""
+    e_rho = relative_error(density_est, density)
+    e_other = relative_error(other_est, other)
+    return {'density_median': float(np.median(e_rho)),
+            'density_p95': float(np.percentile(e_rho, 95)),
+            'other_median': float(np.median(e_other)),
+            'other_p95': float(np.percentile(e_other, 95)),
+            'refine_alike': refinement_agreement(other, other_est, strand_offset,
+                                                 strand_count)}
