@@ -13,12 +13,13 @@ import sys
 import time
 
 import numba
+import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', 'test'))
 from conftest import vigorous_pose  # noqa: E402
 
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
-from wethair_ros.sim.volume import compare, VolumePass  # noqa: E402
+from wethair_ros.sim.volume import compare, relative_error, VolumePass  # noqa: E402
 
 
 def shaken_scalp(strands=1000, particles=32, steps=60, dt=1.0 / 60):
@@ -65,9 +66,21 @@ def main():
     for factor in map(float, args.factors.split(',')):
         vol = VolumePass(st, exact.h, cell_factor=factor)
         vol.grid.set_frame(rot, pos)
-        t_vol = best_ms(lambda: vol.run(st))
+
+        def volume():
+            vol.grid.build(st.x, st.n)
+            vol.run(st, vol.grid)
+
+        t_vol = best_ms(volume)
         stats = compare(ref[0], ref[1], st.density, st.density_other, st.strand_offset,
                         st.strand_count)
+        estimate = st.density_other.copy()
+        keep = ref[1] > 0.01 * np.median(ref[1][ref[1] > 0])
+        bias = np.median(estimate[keep] / ref[1][keep]) - 1.0
+        parts = (best_ms(lambda: vol.grid.build(st.x, st.n)),
+                 best_ms(lambda: vol.grid.splat(st.mass)))
+        print(f'  other: median signed {bias:+.3f}; build {parts[0]:.2f} ms, splat '
+              f'{parts[1]:.2f} ms')
         print(f'cell {factor} h: ' + ', '.join(f'{k} {v:.3f}' for k, v in stats.items())
               + f'; volume {t_vol:.2f} ms ({t_vol / t_pairs:.2f}x)')
         shifted = VolumePass(st, exact.h, cell_factor=factor)
@@ -75,8 +88,10 @@ def main():
         shifted.run(st)
         moved = compare(ref[0], ref[1], st.density, st.density_other, st.strand_offset,
                         st.strand_count)
+        change = relative_error(st.density_other, estimate)
         print(f'  grid shifted by half a cell: other median {moved["other_median"]:.3f}, '
-              f'p95 {moved["other_p95"]:.3f}')
+              f'p95 {moved["other_p95"]:.3f}; the estimate moved {np.median(change):.3f} '
+              f'median, {np.percentile(change, 95):.3f} p95')
 
 
 if __name__ == '__main__':

@@ -28,9 +28,26 @@ Race-free and deterministic: the splat sorts particles by their x column (counti
 adds them in three phases of columns 3 apart, whose 3-column stencils never overlap; the
 gather and the own-strand terms are per particle. Threads do not change a bit of the result.
 
-Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s), cells
-of 0.6 h, against the pair pass (``scripts/measure_volume.py``): see the README, "Density,
-eq. 3", for the numbers and the CPU.
+Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s, h =
+32.2 mm; ``scripts/measure_volume.py``), against the pair pass, relative differences where the
+exact value is above 1 % of its median, one thread of an AMD EPYC shared with other jobs:
+
+=========  ==================  ========================  ===================  ============
+cell       ``density`` median  ``density_other`` median  ``density_other``    refinement
+           / p95               / p95                     median signed        alike
+=========  ==================  ========================  ===================  ============
+0.5 h      8.3 % / 20.7 %      8.7 % / 21.6 %            +7.2 %               96.2 %
+0.6 h      2.8 % / 8.0 %       2.9 % / 8.4 %             -1.8 %               97.1 %
+0.75 h     13.7 % / 23.4 %     14.3 % / 24.0 %           -13.4 %              96.6 %
+=========  ==================  ========================  ===================  ============
+
+0.6 h is where the analytic normalisation sits closest to the pair sum on hair (lines and
+sheets, not an even 3D fill), hence ``CELL_FACTOR``. Time, grid included (locate + sort, splat,
+gather + own strand): 9.1 ms against 26.8 ms for the pair pass with its hash (0.34x) in one
+run, 12.2 against 20.8 ms (0.58x) in another on the loaded machine; of it locate + sort 1.5-2.4
+ms, splat 0.9-1.3 ms, the rest the gather and the own-strand sums (about 28 evaluations of
+``K`` per particle). Shifting the grid by half a cell moves ``density_other`` by 3.1 % in the
+median (10 % at p95), which is why the grid is anchored in the head frame.
 """
 
 import math
