@@ -95,15 +95,18 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
 
 
 @njit(cache=True)
-def sort_columns(n, base, inside, nx, start, order):
-    """Counting sort of the inside particles by x column: ``order[start[c]:start[c + 1]]``."""
+def sort_columns(n, base, inside, nx, start, fill, order):
+    """Counting sort of the inside particles by x column: ``order[start[c]:start[c + 1]]``.
+
+    ``fill`` (``nx`` long) is scratch.
+    """
     start[:] = 0
     for i in range(n):
         if inside[i]:
             start[base[i, 0] + 1] += 1
     for c in range(nx):
         start[c + 1] += start[c]
-    fill = start[:nx].copy()
+    fill[:] = start[:nx]
     for i in range(n):
         if inside[i]:
             order[fill[base[i, 0]]] = i
@@ -114,9 +117,8 @@ def sort_columns(n, base, inside, nx, start, order):
 def splat(mass, base, weights, start, order, dims, field):
     """Masses into ``field`` (nx, ny, nz), columns 3 apart at a time (no two threads meet)."""
     nx = dims[0]
-    flat = field.ravel()
-    for k in prange(flat.size):
-        flat[k] = 0.0
+    for c in prange(nx):
+        field[c] = 0.0
     for phase in range(3):
         for g in prange((nx - phase + 2) // 3):
             c = phase + 3 * g
@@ -235,6 +237,7 @@ class VolumeGrid:
         self.inv_cell = 1.0 / cell
         self.field = np.zeros(tuple(self.dims))
         self.start = np.zeros(self.dims[0] + 1, dtype=np.int64)
+        self.fill = np.zeros(self.dims[0], dtype=np.int64)
 
     def set_frame(self, rot, trans):
         """Head pose (rotation head -> world, position): the grid moves with it."""
@@ -246,7 +249,8 @@ class VolumeGrid:
         n = x.shape[0] if n is None else int(n)
         locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
                self.weights, self.padded, self.inside)
-        sort_columns(n, self.base, self.inside, self.dims[0], self.start, self.order)
+        sort_columns(n, self.base, self.inside, self.dims[0], self.start, self.fill,
+                     self.order)
         self.x = x
         self.n = n
 
