@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from wethair_ros import baselines, bench
-from wethair_ros.sim.cohesion import exchange_across_strands_reference
+from wethair_ros.sim.exchange import exchange_across_strands_reference
 from wethair_ros.sim.density import density_reference
 from wethair_ros.sim.motion import shake
 from wethair_ros.sim.simulator import HairSimulator

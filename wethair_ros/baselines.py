@@ -51,7 +51,9 @@ from numba import njit, prange
 
 from .sim import dftl
 from .sim.adaptive import AdaptiveSampler
-from .sim.cohesion import CONTACT, cohesion_kernel, kernel_c, KERNELS, SLOP
+from .sim.cohesion import cohesion_kernel, kernel_c, KERNELS
+from .sim.exchange import CONTACT
+from .sim.separation import SLOP
 from .sim.density import capped_rho, kernel_w
 from .sim.simulator import HairSimulator, STAGES
 

@@ -49,6 +49,7 @@ CELL_LIMIT = 1e15
 # Parallel kernels split the sorted particles into this many contiguous chunks; each chunk
 # owns one row of run scratch and caches the runs of its current cell.
 CHUNKS = 64
+PAIRS_PER_PARTICLE = 32   # contact list capacity (pairs per particle, at least 256 a chunk)
 MAX_RUNS = 18          # 9 columns, each split in two where its run wraps around the table
 # Kernels that visit each pair once add to both particles, into one accumulator row per
 # slice; slice c takes chunks c, c + SLICES, ... (interleaved, for balance). One a thread.
@@ -383,3 +384,83 @@ def neighbours_reference(x, radius):
     d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
     i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))
     return np.column_stack([i, j]).astype(np.int64)
+
+
+@njit(cache=True, parallel=True)
+def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, lo_runs,
+                hi_runs, s_strand, s_radius, factor, skin, first, second, found):
+    """Every pair of particles of different strands closer than ``factor * R_ij + skin``, once.
+
+    The grid's cell size bounds that distance for all pairs. Chunk ``c`` of the sorted order
+    writes its pairs, as positions ``k < kk`` in the grid's sorted order (particle ids are
+    ``entries[k]``), to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size //
+    chunks``; ``found[c]`` is their number, or -1 if they did not fit (the list is then
+    unusable, see ``pairs_fit``).
+    """
+    chunks = lo_runs.shape[0]
+    per = first.size // chunks
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        base = c * per
+        m = 0
+        runs = 0
+        last = (np.int64(0), np.int64(0), np.int64(0))
+        for k in range(k0, k1):
+            runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                          cell_start, mask, lo, hi, runs, last)
+            xk = sx[k]
+            yk = sy[k]
+            zk = sz[k]
+            for t in range(runs):
+                for kk in range(max(lo[t], k + 1), hi[t]):    # later in the order: once
+                    dx = xk - sx[kk]
+                    dy = yk - sy[kk]
+                    dz = zk - sz[kk]
+                    limit = factor * (s_radius[k] + s_radius[kk]) + skin
+                    if (dx * dx + dy * dy + dz * dz < limit * limit
+                            and s_strand[kk] != s_strand[k]):
+                        if m < per:
+                            first[base + m] = k
+                            second[base + m] = kk
+                        m += 1
+        found[c] = m if m <= per else -1
+
+
+def pairs_fit(found):
+    """Whether every chunk's pairs fitted into the list."""
+    return int(found.min()) >= 0
+
+
+class ContactList:
+    """Pairs of particles of different strands within a distance, from a grid built here.
+
+    The pairs are positions in the grid's sorted order (``grid.entries`` maps them to particle
+    ids; ``grid.sx, sy, sz`` hold the coordinates in that order), so that passes over the list
+    read memory almost in sequence. Fixed capacity (``PAIRS_PER_PARTICLE`` per particle);
+    ``build`` returns False when the pairs do not fit, and the caller then falls back to a pass
+    without the list.
+    """
+
+    def __init__(self, n, reach):
+        self.reach = float(reach)
+        self.grid = SpatialHash(n, self.reach)   # 27 cells of the reach, shared along a cell
+        capacity = max(PAIRS_PER_PARTICLE * n, 256 * CHUNKS)
+        self.first = np.zeros(capacity, dtype=np.int32)
+        self.second = np.zeros(capacity, dtype=np.int32)
+        self.found = np.zeros(CHUNKS, dtype=np.int64)
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+
+    def build(self, x, state, factor, skin):
+        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); False if they overflow."""
+        n = state.n
+        g = self.grid
+        g.build(x, n)
+        gather_sorted(g.entries, n, state.strand, self.s_strand)
+        gather_sorted(g.entries, n, state.radius, self.s_radius)
+        close_pairs(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
+                    g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, factor, skin,
+                    self.first, self.second, self.found)
+        return pairs_fit(self.found)

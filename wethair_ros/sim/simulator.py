@@ -19,12 +19,14 @@ import numpy as np
 
 from . import dftl
 from .adaptive import AdaptiveSampler
-from .cohesion import CohesionPass, StrandSeparation, WaterExchange
+from .cohesion import CohesionPass
 from .density import capped_rho, DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
 from .render_strands import RenderStrands
+from .exchange import WaterExchange
 from .saturation import SaturationPass, WetnessRates
+from .separation import StrandSeparation
 from .state import HairState
 from .volume import VolumePass
 from .. import parameters

@@ -1,0 +1,345 @@
+"""The minimum distance between strands (no reading of eq. 2 repels at short range).
+
+The minimum distance (``StrandSeparation.run``, the brief's ``separate_strands``): no
+reading repels at short range, so particles of different strands closer than ``R`` are pushed
+apart on the predicted positions, before the follow-the-leader pass. Jacobi iterations with
+averaging: each particle moves by the mean of its pair corrections, a pair's correction split
+by inverse mass (roots have none), so a pair alone is resolved in one iteration and the pair's
+mass centre stays put. The pairs within ``R + skin`` are listed once per ``run``
+(``ContactList``) and the iterations go over the list, remade only when a particle has moved
+more than half the skin (so it stays exact).
+
+"""
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from .neighbours import (CHUNKS, ContactList, SLICES, SpatialHash, chunk_range, gather_sorted,
+                         point_runs)
+
+SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
+POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
+SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
+
+
+@njit(cache=True, parallel=True)
+def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
+                    hi_runs, reach, s_strand, s_radius, s_w, delta, contacts):
+    """One Jacobi iteration of the minimum distance: corrections ``delta`` (N, 3).
+
+    ``delta[i]`` is the mean over the other-strand particles j closer than ``R_ij`` (<=
+    ``reach``) of ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r``; ``contacts[i]``
+    counts those deeper than ``SLOP * R_ij`` (round-off aside).
+    """
+    chunks = lo_runs.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        lo = lo_runs[c]
+        hi = hi_runs[c]
+        for k in range(k0, k1):
+            xi = sx[k]
+            yi = sy[k]
+            zi = sz[k]
+            runs = point_runs(xi, yi, zi, reach, inv_cell, inv_slab, cell_start, mask, lo, hi)
+            i = entries[k]
+            si = s_strand[k]
+            ddx = 0.0
+            ddy = 0.0
+            ddz = 0.0
+            count = 0
+            deep = 0
+            for t in range(runs):
+                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
+                    if s_strand[kk] == si:
+                        continue
+                    dx = xi - sx[kk]
+                    dy = yi - sy[kk]
+                    dz = zi - sz[kk]
+                    r2 = dx * dx + dy * dy + dz * dz
+                    big_r = s_radius[k] + s_radius[kk]
+                    if not r2 < big_r * big_r:
+                        continue
+                    w_sum = s_w[k] + s_w[kk]
+                    if w_sum == 0.0:
+                        continue                      # two roots: nothing can move
+                    r = math.sqrt(r2)
+                    if r > 1e-9 * big_r:
+                        scale = s_w[k] / w_sum * (big_r - r) / r
+                    else:                             # coincident: split along x by index
+                        dx = 1.0 if i < entries[kk] else -1.0
+                        dy = 0.0
+                        dz = 0.0
+                        scale = s_w[k] / w_sum * big_r
+                    ddx += scale * dx
+                    ddy += scale * dy
+                    ddz += scale * dz
+                    count += 1
+                    deep += r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
+            if count > 0:
+                ddx /= count
+                ddy /= count
+                ddz /= count
+            delta[i, 0] = ddx
+            delta[i, 1] = ddy
+            delta[i, 2] = ddz
+            contacts[i] = deep
+
+
+@njit(cache=True)
+def _apply_delta(p, delta, n):
+    for i in range(n):
+        p[i, 0] += delta[i, 0]
+        p[i, 1] += delta[i, 1]
+        p[i, 2] += delta[i, 2]
+
+
+@njit(cache=True)
+def _inverse_mass(mass, is_root, n, w):
+    for i in range(n):
+        w[i] = 0.0 if is_root[i] else 1.0 / mass[i]
+
+
+def separate_strands_reference(p, strand, radius, inv_mass, iterations):
+    """``StrandSeparation.run`` by brute force in NumPy; returns the new positions."""
+    p = np.array(p, dtype=np.float64)
+    n = len(p)
+    big_r = radius[:, None] + radius[None, :]
+    w_sum = inv_mass[:, None] + inv_mass[None, :]
+    index = np.arange(n)
+    for _ in range(iterations):
+        d = p[:, None, :] - p[None, :, :]
+        r = np.sqrt((d ** 2).sum(axis=2))
+        near = (strand[:, None] != strand[None, :]) & (r < big_r) & (w_sum > 0.0)
+        coincident = near & ~(r > 1e-9 * big_r)
+        axis = np.where(index[:, None] < index[None, :], 1.0, -1.0)
+        d = np.where(coincident[:, :, None], 0.0, d)
+        d[:, :, 0] = np.where(coincident, axis, d[:, :, 0])
+        with np.errstate(divide='ignore', invalid='ignore'):
+            share = np.where(near, inv_mass[:, None] / w_sum, 0.0)
+            length = np.where(coincident, big_r, (big_r - r) / r)
+            scale = np.where(near, share * length, 0.0)
+        count = near.sum(axis=1)
+        step = (scale[:, :, None] * d).sum(axis=1) / np.maximum(count, 1)[:, None]
+        p += step
+    return p
+
+
+# Rows of the separation's working array, one row (one cache line) per sorted particle: the
+# partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
+# 3-4x faster than separate arrays.
+X, Y, Z, RADIUS, W = range(5)
+# Columns of the per-slice sums of one Jacobi iteration.
+DX, DY, DZ, COUNT, DEEP = range(5)
+
+
+@njit(cache=True)
+def _pack_rows(sx, sy, sz, s_radius, s_w, n, rows, listed):
+    """Fill ``rows`` (N, 8) from the sorted coordinates; ``listed`` (N, 3) keeps a copy."""
+    for k in range(n):
+        rows[k, X] = sx[k]
+        rows[k, Y] = sy[k]
+        rows[k, Z] = sz[k]
+        rows[k, RADIUS] = s_radius[k]
+        rows[k, W] = s_w[k]
+        listed[k, 0] = sx[k]
+        listed[k, 1] = sy[k]
+        listed[k, 2] = sz[k]
+
+
+@njit(cache=True, parallel=True)
+def separation_from_pairs(rows, entries, first, second, found, n, sums):
+    """One Jacobi iteration of the minimum distance over a contact list (see ``ContactList``).
+
+    Works in the list's sorted order, on ``rows`` (see ``X .. W``). Slice ``c`` (chunks ``c,
+    c + slices, ...`` of the list) sums into ``sums[c]`` (N, 5) the pair corrections ``w_i /
+    (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r`` of the listed pairs closer than ``R_ij``
+    (``DX, DY, DZ``), their number (``COUNT``) and the number deeper than ``SLOP * R_ij``
+    (``DEEP``). The same terms as ``separation_step``, each pair evaluated once for both of
+    its particles.
+    """
+    slices = sums.shape[0]
+    chunks = found.size
+    per = first.size // chunks
+    for c in prange(slices):
+        acc = sums[c]
+        acc[:n] = 0.0
+        for chunk in range(c, chunks, slices):
+            for t in range(chunk * per, chunk * per + found[chunk]):
+                i = first[t]
+                j = second[t]
+                dx = rows[i, X] - rows[j, X]
+                dy = rows[i, Y] - rows[j, Y]
+                dz = rows[i, Z] - rows[j, Z]
+                r2 = dx * dx + dy * dy + dz * dz
+                big_r = rows[i, RADIUS] + rows[j, RADIUS]
+                if not r2 < big_r * big_r:
+                    continue
+                w_sum = rows[i, W] + rows[j, W]
+                if w_sum == 0.0:
+                    continue                      # two roots: nothing can move
+                r = math.sqrt(r2)
+                if r > 1e-9 * big_r:
+                    length = (big_r - r) / r
+                else:                             # coincident: split along x by particle id
+                    dx = 1.0 if entries[i] < entries[j] else -1.0
+                    dy = 0.0
+                    dz = 0.0
+                    length = big_r
+                share_i = rows[i, W] / w_sum * length
+                share_j = rows[j, W] / w_sum * length
+                deep = 1.0 if r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r else 0.0
+                acc[i, DX] += share_i * dx
+                acc[i, DY] += share_i * dy
+                acc[i, DZ] += share_i * dz
+                acc[i, COUNT] += 1.0
+                acc[i, DEEP] += deep
+                acc[j, DX] -= share_j * dx
+                acc[j, DY] -= share_j * dy
+                acc[j, DZ] -= share_j * dz
+                acc[j, COUNT] += 1.0
+                acc[j, DEEP] += deep
+
+
+@njit(cache=True, parallel=True)
+def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
+    """``p += delta / count`` on ``rows`` if any overlap is deeper than ``SLOP * R``.
+
+    Returns how many particles have such an overlap (0: nothing is moved; per chunk in
+    ``deep_chunk``); the largest move since ``listed`` (squared) of each chunk goes to
+    ``chunk_drift2``.
+    """
+    chunks = chunk_drift2.size
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        moved = 0
+        for k in range(k0, k1):
+            deep = 0.0
+            for s in range(sums.shape[0]):
+                deep += sums[s, k, DEEP]
+            moved += deep > 0.0
+        deep_chunk[c] = moved
+    moved = deep_chunk.sum()
+    if moved == 0:
+        return 0
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        drift2 = 0.0
+        for k in range(k0, k1):
+            dx = 0.0
+            dy = 0.0
+            dz = 0.0
+            count = 0.0
+            for s in range(sums.shape[0]):
+                dx += sums[s, k, DX]
+                dy += sums[s, k, DY]
+                dz += sums[s, k, DZ]
+                count += sums[s, k, COUNT]
+            if count > 0.0:
+                rows[k, X] += dx / count
+                rows[k, Y] += dy / count
+                rows[k, Z] += dz / count
+            d2 = ((rows[k, X] - listed[k, 0]) ** 2 + (rows[k, Y] - listed[k, 1]) ** 2
+                  + (rows[k, Z] - listed[k, 2]) ** 2)
+            drift2 = max(drift2, d2)
+        chunk_drift2[c] = drift2
+    return moved
+
+
+@njit(cache=True)
+def _scatter_rows(rows, entries, n, p):
+    """``p[entries[k]] = rows[k, X:Z + 1]``: the sorted coordinates back into ``p`` (N, 3)."""
+    for k in range(n):
+        i = entries[k]
+        p[i, 0] = rows[k, X]
+        p[i, 1] = rows[k, Y]
+        p[i, 2] = rows[k, Z]
+
+
+class StrandSeparation:
+    """Keep particles of different strands at least ``R = r_a + r_b`` apart.
+
+    Applied to the predicted positions, before follow-the-leader. The pairs within ``R + SKIN
+    * R_max`` are listed once per ``run`` and the Jacobi iterations go over that list, on the
+    list grid's sorted copy of the positions (written back into ``p`` at the end). The list
+    stays exact while no particle has moved more than half the skin since it was made (a pair
+    left out was at least ``R + skin`` apart); after a larger move it is rebuilt. The skin is
+    wide enough that on a shaking wet scalp one list serves a whole ``run`` (a rebuild costs
+    some ten iterations). If the pairs overflow the list, the iterations rebuild a grid each
+    instead (``separation_step``).
+    """
+
+    def __init__(self, state, iterations=4):
+        n = state.n
+        self.iterations = int(iterations)
+        self.reach = 2.0 * float(state.radius.max())     # the largest R
+        self.skin = SKIN * self.reach
+        self.contacts_list = ContactList(n, self.reach + self.skin)
+        self.grid = SpatialHash(n, POINT_CELL * self.reach)
+        self.inv_mass = np.zeros(n)
+        self.s_strand = np.zeros(n, dtype=np.int32)
+        self.s_radius = np.zeros(n)
+        self.s_w = np.zeros(n)
+        self.delta = np.zeros((n, 3))
+        self.rows = np.zeros((n, 8))      # sorted working copy (see X .. W; 8 for alignment)
+        self.sums = np.zeros((SLICES, n, 5))   # per-slice sums of an iteration (DX .. DEEP)
+        self.chunk_deep = np.zeros(CHUNKS, dtype=np.int64)
+        self.chunk_drift2 = np.zeros(CHUNKS)
+        self.contacts = np.zeros(n, dtype=np.int32)
+        self.listed = np.zeros((n, 3))    # sorted positions when the list was made
+        self.list_builds = 0          # contact lists made (for tests and diagnostics)
+
+    def run(self, p, state, iterations=None):
+        """Project ``p`` (N, 3) in place; return how many particles still overlap.
+
+        The count is of particles closer than ``(1 - SLOP) R`` to another strand at the start
+        of the last iteration (0: converged, the iterations stopped early).
+        """
+        n = state.n
+        _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
+        iterations = self.iterations if iterations is None else int(iterations)
+        cl = self.contacts_list
+        g = cl.grid
+        moved = 0
+        listed = False
+        for it in range(iterations):
+            if not listed:
+                if it > 0:
+                    _scatter_rows(self.rows, g.entries, n, p)
+                if not cl.build(p, state, 1.0, self.skin):
+                    return self._run_on_grid(p, state, iterations - it)
+                gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+                _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
+                self.list_builds += 1
+                listed = True
+            separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found, n,
+                                  self.sums)
+            moved = _apply_mean(self.rows, self.sums, n, self.listed, self.chunk_deep,
+                                self.chunk_drift2)
+            if moved == 0:
+                break
+            # Two particles: together under one skin.
+            listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
+        if iterations > 0:
+            _scatter_rows(self.rows, g.entries, n, p)
+        return moved
+
+    def _run_on_grid(self, p, state, iterations):
+        """The iterations without a list: a grid on ``p`` each (pairs overflowed the list)."""
+        n = state.n
+        g = self.grid
+        moved = 0
+        for _ in range(iterations):
+            g.build(p, n)
+            gather_sorted(g.entries, n, state.strand, self.s_strand)
+            gather_sorted(g.entries, n, state.radius, self.s_radius)
+            gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+            separation_step(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell,
+                            g.inv_slab, g.mask, g.lo, g.hi, self.reach, self.s_strand,
+                            self.s_radius, self.s_w, self.delta, self.contacts)
+            moved = int(np.count_nonzero(self.contacts[:n]))
+            if moved == 0:
+                break
+            _apply_delta(p, self.delta, n)
+        return moved
