@@ -30,10 +30,10 @@ demo: venv
 	$(PY) -m wethair_ros.demo
 
 bench: venv
-	$(PY) -m wethair_ros.bench
+	$(PY) -m wethair_ros.tools.bench
 
 bench-quick: venv
-	$(PY) -m wethair_ros.bench --quick
+	$(PY) -m wethair_ros.tools.bench --quick
 
 lint: venv
 	$(PY) -m flake8 wethair_ros test scripts setup.py

@@ -1,6 +1,6 @@
 """The benchmark runs and reports what it promises; its baselines compute the same physics.
 
-No timing is asserted anywhere: CI only proves that ``python -m wethair_ros.bench --quick
+No timing is asserted anywhere: CI only proves that ``python -m wethair_ros.tools.bench --quick
 --json --no-node`` works (run in-process, through its ``main``) and that its JSON has the
 promised shape, and the baselines are checked pass by pass and step by step against the real
 simulator and the brute-force references (so their timings compare equal work).
@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from wethair_ros import baselines, bench
+from wethair_ros.tools import baselines, bench
 from wethair_ros.sim.cohesion import exchange_across_strands_reference
 from wethair_ros.sim.density import density_reference
 from wethair_ros.sim.motion import shake
@@ -32,7 +32,7 @@ def positive(value):
 
 @pytest.fixture(scope='module')
 def quick_report():
-    """``python -m wethair_ros.bench --quick --json --no-node`` (in-process), parsed."""
+    """``python -m wethair_ros.tools.bench --quick --json --no-node`` (in-process), parsed."""
     stdout = io.StringIO()
     with contextlib.redirect_stdout(stdout):
         assert bench.main(['--quick', '--json', '--no-node']) == 0

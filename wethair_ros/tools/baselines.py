@@ -1,8 +1,8 @@
 """Baseline pipelines for the benchmark: the simulator's step written two other ways.
 
 Both compute the physics of ``HairSimulator.step``, in its order and with its stage names, on a
-clone of a simulator, so that ``python -m wethair_ros.bench`` times them on the same scene state
-as the real step::
+clone of a simulator, so that ``python -m wethair_ros.tools.bench`` times them on the same scene
+state as the real step::
 
     fault guard -> cohesion (eqs. 1-2, with the density of the last step's end) -> saturation
     (water exchange across touching strands, then transport along strands, absorption,
@@ -49,11 +49,11 @@ import time
 import numpy as np
 from numba import njit, prange
 
-from .sim import dftl
-from .sim.adaptive import AdaptiveSampler
-from .sim.cohesion import CONTACT, cohesion_kernel, kernel_c, KERNELS, SLOP
-from .sim.density import capped_rho, kernel_w
-from .sim.simulator import HairSimulator, STAGES
+from ..sim import dftl
+from ..sim.adaptive import AdaptiveSampler
+from ..sim.cohesion import CONTACT, cohesion_kernel, kernel_c, KERNELS, SLOP
+from ..sim.density import capped_rho, kernel_w
+from ..sim.simulator import HairSimulator, STAGES
 
 # The hash of Teschner et al. 2003 (the paper's "hash table").
 PRIME_X = 73856093

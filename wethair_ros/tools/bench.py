@@ -1,4 +1,4 @@
-"""The benchmark: ``python -m wethair_ros.bench [--quick] [--json] [--no-node] [options]``.
+"""The benchmark: ``python -m wethair_ros.tools.bench [--quick] [--json] [--no-node] [options]``.
 
 For every scene (the paper's two strands; scalp caps of 500 x 16, 1000 x 32 and 4000 x 32,
 head radius 0.1 m, hair 0.25 m, soaked, head shaking 20 deg at 1 Hz; or ``--strands/
@@ -13,7 +13,7 @@ head radius 0.1 m, hair 0.25 m, soaked, head shaking 20 deg at 1 Hz; or ``--stra
   the node publishes; also the message object and the obvious reference builder), and logging
   one Rerun frame to a file;
 * the same scene state (a clone taken after the warm-up) through the baselines of
-  :mod:`wethair_ros.baselines`: a vectorised NumPy pipeline and the paper's naive method
+  :mod:`wethair_ros.tools.baselines`: a vectorised NumPy pipeline and the paper's naive method
   compiled with numba, both computing the simulator's physics; their median step, the ratios
   to the real step (whole step, and the neighbour stages ``cohesion + neighbours + density``
   alone), and, as proof that they did the same work, the largest position difference from the
@@ -52,13 +52,13 @@ import tracemalloc
 import numpy as np
 
 from . import baselines
-from .interface import diagnostic_values
-from .processes import child_env, stop_process
-from .sim.adaptive import max_turn_angle
-from .sim.motion import circle, shake
-from .sim.simulator import HairSimulator
+from ..interface import diagnostic_values
+from ..processes import child_env, stop_process
+from ..sim.adaptive import max_turn_angle
+from ..sim.motion import circle, shake
+from ..sim.simulator import HairSimulator
 
-REPO = pathlib.Path(__file__).resolve().parent.parent
+REPO = pathlib.Path(__file__).resolve().parents[2]
 DT = 1.0 / 60.0
 NEIGHBOUR_STAGES = ('cohesion', 'neighbours', 'density')
 MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
@@ -202,10 +202,10 @@ def time_messages(sim, motion, settings, tmpdir):
     Returns ``({name: (median, p10, p90)}, sizes)``.
     """
     from builtin_interfaces.msg import Time
-    from .messages import (build_marker_array, build_marker_array_reference,
-                           build_marker_array_serialized, build_point_cloud, HeadShape,
-                           marker_count)
-    from .rerun_log import RerunLogger
+    from ..messages import (build_marker_array, build_marker_array_reference,
+                            build_marker_array_serialized, build_point_cloud, HeadShape,
+                            marker_count)
+    from ..rerun_log import RerunLogger
 
     p = sim.params
     stamp = Time(sec=1, nanosec=0)
@@ -911,7 +911,7 @@ def _default_domain_id():
 
 def parse_args(argv):
     """Command line of the benchmark."""
-    ap = argparse.ArgumentParser(prog='python -m wethair_ros.bench',
+    ap = argparse.ArgumentParser(prog='python -m wethair_ros.tools.bench',
                                  description=__doc__.split('\n')[0])
     ap.add_argument('--quick', action='store_true', help='small scenes, few steps (CI)')
     ap.add_argument('--json', action='store_true', help='print one JSON object on stdout')
@@ -960,7 +960,7 @@ def pick_scenes(args):
     return {n: everything[n] for n in names}
 
 
-def run(args, command='python -m wethair_ros.bench'):
+def run(args, command='python -m wethair_ros.tools.bench'):
     """Run what ``args`` asks for; return the report dict."""
     t_start = time.monotonic()
     settings = Settings(args.quick, args)
@@ -1012,7 +1012,7 @@ def main(argv=None):
     # As the node does: OpenMP workers that spin between kernels take the cores the rest
     # needs. Read when numba starts its thread pool; a value set by the user wins.
     os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
-    report = run(args, ' '.join(['python -m wethair_ros.bench'] + argv))
+    report = run(args, ' '.join(['python -m wethair_ros.tools.bench'] + argv))
     for t in report['targets']:
         _log(f"{t['result']}: {t['target']} (measured {_fmt(t['value'])})")
     if args.json:
