@@ -27,7 +27,7 @@ test-all: venv
 	$(PY) -m pytest -q -m ""
 
 demo: venv
-	$(PY) -m wethair_ros.demo
+	$(PY) -m wethair_ros.tools.demo
 
 bench: venv
 	$(PY) -m wethair_ros.tools.bench

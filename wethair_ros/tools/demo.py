@@ -23,7 +23,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=20.0, help='how long to simulate')
     ap.add_argument('--recording', default='wethair.rrd', help='Rerun file to write')
-    ap.add_argument('--params-file', default=str(pathlib.Path(__file__).resolve().parent.parent
+    ap.add_argument('--params-file', default=str(pathlib.Path(__file__).resolve().parents[2]
                                                  / 'config' / 'wethair.yaml'))
     ap.add_argument('--motion', default='shake', help='pose player motion')
     args = ap.parse_args(argv)
