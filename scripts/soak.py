@@ -47,7 +47,7 @@ from std_msgs.msg import Float32  # noqa: E402
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.interface import diagnostic_values  # noqa: E402
 from wethair_ros.messages import decode_point_cloud  # noqa: E402
-from wethair_ros.processes import child_env, stop_process  # noqa: E402
+from wethair_ros.tools.processes import child_env, stop_process  # noqa: E402
 from wethair_ros.sim.groom import from_params as groom_from_params  # noqa: E402
 from wethair_ros.sim.transforms import quat_from_axis_angle  # noqa: E402
 

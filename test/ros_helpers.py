@@ -10,7 +10,7 @@ import time
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
-from wethair_ros.processes import child_env, stop_process
+from wethair_ros.tools.processes import child_env, stop_process
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
 

@@ -35,7 +35,7 @@ from wethair_ros import node as node_module, parameters
 from wethair_ros.interface import diagnostic_values
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.node import WetHairNode
-from wethair_ros.processes import child_env
+from wethair_ros.tools.processes import child_env
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
 

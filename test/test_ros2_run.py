@@ -15,7 +15,7 @@ from sensor_msgs.msg import PointCloud2
 
 from ros_helpers import Probe, REPO
 from wethair_ros import parameters
-from wethair_ros.processes import child_env
+from wethair_ros.tools.processes import child_env
 
 pytestmark = pytest.mark.ros
 DOMAIN = 72

@@ -53,7 +53,7 @@ import numpy as np
 
 from . import baselines
 from ..interface import diagnostic_values
-from ..processes import child_env, stop_process
+from .processes import child_env, stop_process
 from ..sim.adaptive import max_turn_angle
 from ..sim.motion import circle, shake
 from ..sim.simulator import HairSimulator

@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 
-from wethair_ros.processes import child_env, stop_process
+from wethair_ros.tools.processes import child_env, stop_process
 
 
 def main(argv=None):

@@ -6,7 +6,7 @@ import signal
 import subprocess
 import tempfile
 
-REPO = pathlib.Path(__file__).resolve().parent.parent    # so children import this checkout
+REPO = pathlib.Path(__file__).resolve().parents[2]    # so children import this checkout
 
 
 def child_env(domain_id, log_dir=None, keep_user_domain=False):
