@@ -785,15 +785,15 @@ def test_a_start_up_signal_that_a_ctypes_callback_swallowed_still_stops_the_node
 
 
 # --- load and soak ---------------------------------------------------------------------------
-SOAK = REPO / 'scripts' / 'soak.py'
+SOAK = ['-m', 'wethair_ros.tools.soak']
 # Runs in real time even on a shared, busy 2-core machine (the full 1000 x 32 does not).
 REAL_TIME_GROOM = ('--strands', '60', '--particles', '12')
 
 
 def run_soak(tmp_path, *args, timeout=600):
-    """``scripts/soak.py`` with ``args``; ``(its output, its measurements)``."""
+    """``python -m wethair_ros.tools.soak`` with ``args``; ``(its output, its measurements)``."""
     json_path = tmp_path / 'soak.json'
-    run = subprocess.run([sys.executable, str(SOAK), *args, '--json', str(json_path)],
+    run = subprocess.run([sys.executable, *SOAK, *args, '--json', str(json_path)],
                          cwd=str(REPO), capture_output=True, text=True, timeout=timeout)
     print(run.stdout[-6000:])
     assert json_path.exists(), run.stdout[-6000:] + run.stderr[-6000:]
@@ -833,7 +833,7 @@ def test_soak_2_minutes_under_1khz_poses_and_500hz_wetness(tmp_path):
     """The CI soak, also the load test: 2 min of 1 kHz poses, 500 Hz wetness, wet/dry cycles.
 
     A neighbour on a shared runner can take a core for a moment: 1 % of the clouds may lag
-    more than 2 steps (scripts/soak.py --lag-quantile; the 60 s strict run below allows none).
+    more than 2 steps (the soak's --lag-quantile; the 60 s strict run below allows none).
     """
     run, m = run_soak(tmp_path, '--minutes', '2', *REAL_TIME_GROOM, '--wetness-period', '30',
                       '--warmup', '20', '--sample', '2', '--domain', '85',

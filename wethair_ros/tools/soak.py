@@ -17,7 +17,7 @@ Also if the step rate was off ``rate_hz`` by more than ``--rate-tolerance`` or m
 these two are only judged when the machine was not busy (1-minute load average below the
 number of cores) or with ``--strict-timing``. ``--json FILE`` writes the numbers for tests.
 
-Run: ``.venv/bin/python scripts/soak.py --minutes 30`` (1000 x 32; CI: ``--minutes 2`` with a
+Run: ``python -m wethair_ros.tools.soak --minutes 30`` (1000 x 32; CI: ``--minutes 2`` with a
 groom that runs in real time on the CI machine).
 """
 
@@ -33,23 +33,23 @@ import time
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO))
-import rclpy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from geometry_msgs.msg import PoseStamped  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.time import Time  # noqa: E402
-from sensor_msgs.msg import PointCloud2  # noqa: E402
-from std_msgs.msg import Float32  # noqa: E402
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import PointCloud2
+from std_msgs.msg import Float32
 
-from wethair_ros import parameters  # noqa: E402
-from wethair_ros.interface import diagnostic_values  # noqa: E402
-from wethair_ros.messages import decode_point_cloud  # noqa: E402
-from wethair_ros.tools.processes import child_env, stop_process  # noqa: E402
-from wethair_ros.sim.groom import from_params as groom_from_params  # noqa: E402
-from wethair_ros.sim.transforms import quat_from_axis_angle  # noqa: E402
+from wethair_ros import parameters
+from wethair_ros.interface import diagnostic_values
+from wethair_ros.messages import decode_point_cloud
+from wethair_ros.tools.processes import child_env, stop_process
+from wethair_ros.sim.groom import from_params as groom_from_params
+from wethair_ros.sim.transforms import quat_from_axis_angle
+
+REPO = pathlib.Path(__file__).resolve().parents[2]
 
 CHECKED_FIELDS = ('x', 'y', 'z', 'saturation', 'density')
 DRIFT_SPEED = 0.02          # m/s along x: encodes the pose's time in the roots' position
