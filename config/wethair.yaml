@@ -1,6 +1,6 @@
 # Parameters of the wethair node, every one at its default, with what it means.
 # Start: ros2 run wethair_ros wethair_node --ros-args --params-file config/wethair.yaml
-# Generated from wethair_ros/parameters.py by scripts/gen_config.py.
+# Generated from wethair_ros/parameters.py by wethair_ros/tools/gen_config.py.
 /**:
   ros__parameters:
 

@@ -1,32 +1,27 @@
 """The README, the shipped YAML files and the code agree."""
 
 import pathlib
-import sys
 
 import pytest
 import rclpy
 import yaml
 
 from wethair_ros import parameters
+from wethair_ros.tools import gen_config, gen_readme_tables
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / 'scripts'))
-
-import gen_config  # noqa: E402
-import gen_readme_tables  # noqa: E402
-
 CONFIGS = sorted((REPO / 'config').glob('*.yaml'))
 
 
 def test_readme_tables_match_the_code():
     text = (REPO / 'README.md').read_text()
     assert gen_readme_tables.render(text) == text, \
-        'README tables are stale: run python scripts/gen_readme_tables.py'
+        'README tables are stale: run python -m wethair_ros.tools.gen_readme_tables'
 
 
 def test_default_config_lists_every_parameter_at_its_default():
     text = (REPO / 'config' / 'wethair.yaml').read_text()
-    assert text == gen_config.render(), 'run python scripts/gen_config.py'
+    assert text == gen_config.render(), 'run python -m wethair_ros.tools.gen_config'
     values = yaml.safe_load(text)['/**']['ros__parameters']
     assert values == parameters.defaults()
 

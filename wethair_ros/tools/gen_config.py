@@ -1,6 +1,6 @@
 """Write config/wethair.yaml from the parameter table (every parameter, with a comment).
 
-Run: ``python scripts/gen_config.py``. ``test/test_config.py`` fails when the file and the
+Run: ``python -m wethair_ros.tools.gen_config``. ``test/test_docs.py`` fails when the file and the
 table disagree.
 """
 
@@ -11,7 +11,7 @@ from wethair_ros.parameters import PARAMETERS
 HEADER = """\
 # Parameters of the wethair node, every one at its default, with what it means.
 # Start: ros2 run wethair_ros wethair_node --ros-args --params-file config/wethair.yaml
-# Generated from wethair_ros/parameters.py by scripts/gen_config.py.
+# Generated from wethair_ros/parameters.py by wethair_ros/tools/gen_config.py.
 /**:
   ros__parameters:
 """
@@ -61,6 +61,6 @@ def render():
 
 
 if __name__ == '__main__':
-    path = pathlib.Path(__file__).resolve().parent.parent / 'config' / 'wethair.yaml'
+    path = pathlib.Path(__file__).resolve().parents[2] / 'config' / 'wethair.yaml'
     path.write_text(render())
     print(f'wrote {path}')

@@ -1,7 +1,8 @@
 """Regenerate the README's topic and parameter tables from the code's own declarations.
 
-Run ``python scripts/gen_readme_tables.py`` after changing ``wethair_ros/parameters.py`` or
-``wethair_ros/interface.py``; ``test/test_docs.py`` fails when the README is out of date.
+Run ``python -m wethair_ros.tools.gen_readme_tables`` after changing
+``wethair_ros/parameters.py`` or ``wethair_ros/interface.py``; ``test/test_docs.py`` fails when
+the README is out of date.
 """
 
 import pathlib
@@ -10,7 +11,7 @@ import re
 from wethair_ros.interface import ENDPOINTS
 from wethair_ros.parameters import PARAMETERS
 
-README = pathlib.Path(__file__).resolve().parent.parent / 'README.md'
+README = pathlib.Path(__file__).resolve().parents[2] / 'README.md'
 
 
 def _cell(text):
