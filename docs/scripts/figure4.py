@@ -10,7 +10,7 @@ particles for its pair. With adaptive.angle_deg = 10 and max_per_segment = 3 eac
 ceil(angle / 10) - 1 Bezier samples, plus the segment midpoints where the curves join.
 Writes ``docs/figure4.png``.
 
-Run: ``.venv/bin/python scripts/figure4.py``
+Run: ``.venv/bin/python docs/scripts/figure4.py``
 """
 
 import os
@@ -22,7 +22,7 @@ import numpy as np
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..'))
 from wethair_ros.sim.adaptive import AdaptiveSampler, max_turn_angle  # noqa: E402
 
 D0 = 0.02                # guide spacing (m): a 16 cm strand of 9 guides
@@ -83,7 +83,7 @@ def main():
     out = sampler.run(x, np.zeros_like(x), saturation, rho_other, offset, count, ANGLE_DEG,
                       HYSTERESIS_DEG, MAX_PER_SEGMENT, True)
     print(f'max turn angle: refined {max_turn_angle(out):.1f} deg')
-    draw(x, out, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'docs',
+    draw(x, out, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'docs',
                               'figure4.png'))
 
 

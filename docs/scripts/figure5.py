@@ -8,7 +8,7 @@ where strands bend away from each other, and the clumped lower part gets few, be
 density condition (density at i lower than at i + 1) fails.
 
 Writes ``docs/figure5.png`` (side view, guides grey, refined particles red) and prints the
-fractions. Run: ``.venv/bin/python scripts/figure5.py [--strands N] [--particles M]``;
+fractions. Run: ``.venv/bin/python docs/scripts/figure5.py [--strands N] [--particles M]``;
 ``--groom bundle`` hangs the strands free from a disc of roots under the head instead (the
 scene where the paper's claim could hold: no strand lies on the head).
 """
@@ -23,13 +23,13 @@ import numpy as np
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..'))
 from wethair_ros.sim.motion import nod, shake  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 from wethair_ros.sim.transforms import quat_multiply  # noqa: E402
 
 DT = 1.0 / 60.0
-DOCS = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'docs')
+DOCS = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..', 'docs')
 
 
 def refined_arc(sim):

@@ -11,7 +11,7 @@ node's default blueprint and ``/work/shared/tools/rerun-screenshot`` renders its
 
 (the README shows ``--prefix render``).
 
-Run: ``.venv/bin/python scripts/screenshots.py [--strands N] [--seconds 3] [--keep DIR]``
+Run: ``.venv/bin/python docs/scripts/screenshots.py [--strands N] [--seconds 3] [--keep DIR]``
 (the node's default scene unless told otherwise; a minute or two on two cores; the
 recordings go to a temporary directory unless ``--keep`` names one). ``--measure-size``
 instead measures the size per minute of a node recording (1000 x 32, rerun.decimation 3,
@@ -30,7 +30,7 @@ import time
 
 import numpy as np
 
-REPO = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..')
+REPO = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..')
 sys.path.insert(0, REPO)
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.rerun_log import RerunLogger  # noqa: E402

@@ -5,7 +5,7 @@ rising toward the tips (fig. 1b), cohesion (eq. 1) pulls them together, tips fir
 contact distance R = r_a + r_b, and the minimum distance keeps them there. Writes
 ``docs/figure3.png``: the strands at a few instants, and the gap along the strand over time.
 
-Run: ``.venv/bin/python scripts/figure3.py``
+Run: ``.venv/bin/python docs/scripts/figure3.py``
 """
 
 import pathlib
@@ -18,7 +18,7 @@ import yaml
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
-REPO = pathlib.Path(__file__).resolve().parent.parent
+REPO = pathlib.Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402

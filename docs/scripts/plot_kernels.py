@@ -4,7 +4,7 @@
 Two panels: this project's scale (R = 2 mm, h = 16 mm) and the paper's own numbers (R = 0.03,
 h = 1). Values are C(r) * h^3, which makes both panels dimensionless.
 
-Usage: python scripts/plot_kernels.py [output.png]
+Usage: python docs/scripts/plot_kernels.py [output.png]
 """
 
 import os
@@ -16,7 +16,7 @@ import numpy as np
 matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402  (the backend must be chosen first)
 
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..'))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..'))
 from wethair_ros.sim.cohesion import Q0, cohesion_kernel  # noqa: E402
 
 READINGS = (
@@ -71,4 +71,4 @@ def main(out):
 
 if __name__ == '__main__':
     here = os.path.dirname(os.path.abspath(__file__))
-    main(sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, '..', 'docs', 'kernels.png'))
+    main(sys.argv[1] if len(sys.argv) > 1 else os.path.join(here, '..', 'kernels.png'))
