@@ -3,13 +3,15 @@
 Each run simulates a scalp groom (no ROS) while the head shakes and nods, then holds the head
 still so the hair settles: dry strands fall apart, wet ones clump and bend at the clumps, where
 adaptive sampling adds its red Bezier particles. ``RerunLogger`` writes the recording with the
-node's default blueprint and ``/work/shared/tools/rerun-screenshot`` renders its last frame::
+node's default blueprint and a screenshot tool renders its last frame::
 
     docs/<prefix>_dry.png       wetness 0
     docs/<prefix>_wet.png       wetness 1, adaptive sampling on
     docs/<prefix>_dry_wet.png   the two side by side
 
-(the README shows ``--prefix render``).
+(the README shows ``--prefix render``). The tool is any program called as ``TOOL RECORDING.rrd
+OUT.png WIDTHxHEIGHT`` that renders the Rerun viewer headless: ``--screenshot-tool``, else the
+environment variable ``RERUN_SCREENSHOT``, else ``rerun-screenshot`` on ``PATH``.
 
 Run: ``.venv/bin/python docs/scripts/screenshots.py [--strands N] [--seconds 3] [--keep DIR]``
 (the node's default scene unless told otherwise; a minute or two on two cores; the
@@ -38,7 +40,7 @@ from wethair_ros.sim.motion import AXIS_Y, AXIS_Z  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_multiply  # noqa: E402
 
-SCREENSHOT = '/work/shared/tools/rerun-screenshot'
+SCREENSHOT = os.environ.get('RERUN_SCREENSHOT', 'rerun-screenshot')
 RATE_HZ = 60.0
 T0_NS = 1_700_000_000_000_000_000     # a fixed "ROS time" origin: the same file every run
 
@@ -101,12 +103,17 @@ def record(path, scene, frames, max_strands, max_render_strands=None):
     logger.close()
 
 
-def screenshot(rrd, png, size):
+def screenshot_env():
+    """The environment of the screenshot tool: this Python's ``bin`` first on ``PATH``."""
+    return {**os.environ, 'PATH': os.path.dirname(sys.executable) + os.pathsep
+            + os.environ.get('PATH', '')}
+
+
+def screenshot(rrd, png, size, tool=SCREENSHOT):
     """Render the recording's last frame as the viewer shows it."""
-    env = {**os.environ, 'PATH': os.path.dirname(sys.executable) + os.pathsep
-           + os.environ.get('PATH', '')}
     for attempt in range(2):    # on a loaded machine the viewer may time out once
-        done = subprocess.run([SCREENSHOT, rrd, png, size], env=env, stdout=subprocess.DEVNULL)
+        done = subprocess.run([tool, rrd, png, size], env=screenshot_env(),
+                              stdout=subprocess.DEVNULL)
         if done.returncode == 0:
             return
     raise RuntimeError(f'rerun-screenshot failed on {rrd}')
@@ -192,6 +199,9 @@ def main():
     parser.add_argument('--reuse', action='store_true',
                         help='log the frames simulated by an earlier run in --keep again')
     parser.add_argument('--out', default=os.path.join(REPO, 'docs'))
+    parser.add_argument('--screenshot-tool', default=SCREENSHOT,
+                        help='program run as TOOL RRD PNG WIDTHxHEIGHT (default: '
+                        '$RERUN_SCREENSHOT, else rerun-screenshot on PATH)')
     parser.add_argument('--prefix', default='rerun',
                         help='file names: PREFIX_dry.png, PREFIX_wet.png, PREFIX_dry_wet.png')
     parser.add_argument('--measure-size', action='store_true',
@@ -208,6 +218,9 @@ def main():
         return
     if args.reuse and not args.keep:
         parser.error('--reuse needs --keep')
+    if shutil.which(args.screenshot_tool, path=screenshot_env()['PATH']) is None:
+        parser.error(f'screenshot tool {args.screenshot_tool!r} not found: give '
+                     '--screenshot-tool or set RERUN_SCREENSHOT')
     workdir = args.keep or tempfile.mkdtemp(prefix='wethair_screenshots_')
     os.makedirs(workdir, exist_ok=True)
     pngs = []
@@ -225,7 +238,7 @@ def main():
         rrd = os.path.join(workdir, f'{args.prefix}_{name}.rrd')
         record(rrd, scene, frames, args.max_strands)
         png = os.path.join(args.out, f'{args.prefix}_{name}.png')
-        screenshot(rrd, png, args.size)
+        screenshot(rrd, png, args.size, args.screenshot_tool)
         pngs.append(png)
         print(png, flush=True)
     both = os.path.join(args.out, f'{args.prefix}_dry_wet.png')
