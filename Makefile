@@ -36,8 +36,8 @@ bench-quick: venv
 	$(PY) -m wethair_ros.tools.bench --quick
 
 lint: venv
-	$(PY) -m flake8 wethair_ros test scripts docs/scripts setup.py
-	$(PY) -m pydocstyle wethair_ros scripts docs/scripts setup.py
+	$(PY) -m flake8 wethair_ros test docs/scripts docs/experiments setup.py
+	$(PY) -m pydocstyle wethair_ros docs/scripts docs/experiments setup.py
 
 clean:
 	rm -rf build install log *.egg-info wethair.rrd

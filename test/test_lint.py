@@ -5,7 +5,7 @@ import subprocess
 import sys
 
 REPO = pathlib.Path(__file__).resolve().parent.parent
-TARGETS = ['wethair_ros', 'test', 'scripts', 'docs/scripts', 'setup.py']
+TARGETS = ['wethair_ros', 'test', 'docs/scripts', 'docs/experiments', 'setup.py']
 
 
 def run(module, *args):
@@ -20,5 +20,5 @@ def test_flake8():
 
 
 def test_pep257():
-    code, out = run('pydocstyle', 'wethair_ros', 'scripts', 'docs/scripts', 'setup.py')
+    code, out = run('pydocstyle', 'wethair_ros', 'docs/scripts', 'docs/experiments', 'setup.py')
     assert code == 0, out

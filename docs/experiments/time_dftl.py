@@ -2,7 +2,7 @@
 
 The number asked for by the simulator core: ``dftl`` stage of ``HairSimulator.stage_ms`` with
 ``collision.strands`` false, 2 substeps, after 60 warm-up steps, median over 300 steps.
-Run: ``.venv/bin/python scripts/time_dftl.py``
+Run: ``.venv/bin/python docs/experiments/time_dftl.py``
 """
 
 import pathlib
@@ -10,7 +10,7 @@ import sys
 
 import numpy as np
 
-REPO = pathlib.Path(__file__).resolve().parent.parent
+REPO = pathlib.Path(__file__).resolve().parents[2]
 sys.path[:0] = [str(REPO), str(REPO / 'test')]
 from conftest import vigorous_pose  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402

@@ -1,7 +1,7 @@
 """Eq. 3 from the volume against the pair pass on the 1,000 x 32 wet shaking scalp.
 
-``python scripts/measure_volume.py [--factors 0.5,0.6,0.75] [--threads 1]``: shakes the scalp
-with ``test/conftest.py``'s ``vigorous_pose`` for 60 steps of 1/60 s, then on that state
+``python docs/experiments/measure_volume.py [--factors 0.5,0.6,0.75] [--threads 1]``: shakes
+the scalp with ``test/conftest.py``'s ``vigorous_pose`` for 60 steps of 1/60 s, then on that state
 prints, per cell factor, the median and p95 relative difference of ``density`` and
 ``density_other`` (where the exact value is above 1 % of its median), the share of the
 refinement test ``rho_i < rho_{i+1}`` decided alike, and the time of both passes.
@@ -15,7 +15,7 @@ import time
 import numba
 import numpy as np
 
-sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', 'test'))
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), '..', '..', 'test'))
 from conftest import vigorous_pose  # noqa: E402
 
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402

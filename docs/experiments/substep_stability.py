@@ -5,7 +5,8 @@ rest pose: it sags, swings and should settle); printed is the 99th percentile of
 speeds over the last step, ``|x(t) - x(t - dt)| / dt`` in m/s, for every substep length (2
 substeps a step) and ``dynamics.s_damp``. Values near 0 mean the hair settled; metres per
 second on a still head mean DFTL shakes it (README, Limitations: short substeps).
-Run: ``.venv/bin/python scripts/substep_stability.py [--particles 64]`` (a minute or two).
+Run: ``.venv/bin/python docs/experiments/substep_stability.py [--particles 64]`` (a minute or
+two).
 """
 
 import argparse
@@ -14,7 +15,7 @@ import sys
 
 import numpy as np
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 
