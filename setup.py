@@ -9,7 +9,9 @@ package_name = 'wethair_ros'
 setup(
     name=package_name,
     version='0.1.0',
-    packages=find_packages(exclude=['test']),
+    # The runtime only: wethair_ros.tools (benchmark, baselines, demo, soak, generators) runs from
+    # a checkout (make venv's editable install finds it there) and is not installed on a robot.
+    packages=find_packages(exclude=['test', 'wethair_ros.tools', 'wethair_ros.tools.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),

@@ -60,6 +60,13 @@ def test_colcon_build_is_an_ament_package(workspace):
         assert os.access(prefix / 'lib' / 'wethair_ros' / exe, os.X_OK)
 
 
+def test_installed_package_is_the_runtime_without_the_tools(workspace):
+    site = next((workspace / 'install' / 'wethair_ros' / 'lib').glob('python3*/site-packages'))
+    assert (site / 'wethair_ros' / 'node.py').is_file()
+    assert (site / 'wethair_ros' / 'sim' / 'simulator.py').is_file()
+    assert not (site / 'wethair_ros' / 'tools').exists()
+
+
 def test_installed_node_runs_publishes_and_stops_cleanly(workspace, tmp_path):
     prefix, share, env = package_paths(workspace)
     env.update(child_env(DOMAIN))
