@@ -27,17 +27,17 @@ test-all: venv
 	$(PY) -m pytest -q -m ""
 
 demo: venv
-	$(PY) -m wethair_ros.demo
+	$(PY) -m wethair_ros.tools.demo
 
 bench: venv
-	$(PY) -m wethair_ros.bench
+	$(PY) -m wethair_ros.tools.bench
 
 bench-quick: venv
-	$(PY) -m wethair_ros.bench --quick
+	$(PY) -m wethair_ros.tools.bench --quick
 
 lint: venv
-	$(PY) -m flake8 wethair_ros test scripts setup.py
-	$(PY) -m pydocstyle wethair_ros
+	$(PY) -m flake8 wethair_ros test docs/scripts docs/experiments setup.py
+	$(PY) -m pydocstyle wethair_ros docs/scripts docs/experiments setup.py
 
 clean:
 	rm -rf build install log *.egg-info wethair.rrd

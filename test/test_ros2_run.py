@@ -15,7 +15,7 @@ from sensor_msgs.msg import PointCloud2
 
 from ros_helpers import Probe, REPO
 from wethair_ros import parameters
-from wethair_ros.processes import child_env
+from wethair_ros.tools.processes import child_env
 
 pytestmark = pytest.mark.ros
 DOMAIN = 72
@@ -58,6 +58,13 @@ def test_colcon_build_is_an_ament_package(workspace):
     assert (share / 'config' / 'two_strands.yaml').is_file()
     for exe in ('wethair_node', 'wethair_pose_player'):
         assert os.access(prefix / 'lib' / 'wethair_ros' / exe, os.X_OK)
+
+
+def test_installed_package_is_the_runtime_without_the_tools(workspace):
+    site = next((workspace / 'install' / 'wethair_ros' / 'lib').glob('python3*/site-packages'))
+    assert (site / 'wethair_ros' / 'node.py').is_file()
+    assert (site / 'wethair_ros' / 'sim' / 'simulator.py').is_file()
+    assert not (site / 'wethair_ros' / 'tools').exists()
 
 
 def test_installed_node_runs_publishes_and_stops_cleanly(workspace, tmp_path):

@@ -15,7 +15,7 @@ import sys
 import tempfile
 import time
 
-from wethair_ros.processes import child_env, stop_process
+from wethair_ros.tools.processes import child_env, stop_process
 
 
 def main(argv=None):
@@ -23,7 +23,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--seconds', type=float, default=20.0, help='how long to simulate')
     ap.add_argument('--recording', default='wethair.rrd', help='Rerun file to write')
-    ap.add_argument('--params-file', default=str(pathlib.Path(__file__).resolve().parent.parent
+    ap.add_argument('--params-file', default=str(pathlib.Path(__file__).resolve().parents[2]
                                                  / 'config' / 'wethair.yaml'))
     ap.add_argument('--motion', default='shake', help='pose player motion')
     args = ap.parse_args(argv)
