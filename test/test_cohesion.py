@@ -38,6 +38,7 @@ def random_cloud(seed, n_strands=40, m=12, spread=0.03, step=0.003):
     st = make_state((roots + np.cumsum(steps, axis=1)).reshape(-1, 3), [m] * n_strands)
     st.saturation[:] = rng.uniform(0.0, 1.0, st.n)
     st.mass[:] = rng.uniform(1e-4, 2e-4, st.n)
+    st.update_inverse_mass()
     st.radius[:] = rng.uniform(0.0008, 0.0012, st.n)
     return st, rng
 
@@ -129,6 +130,7 @@ def test_two_soaked_strands_attract_comparably_to_gravity():
     st.saturation[:] = 1.0
     for wet_mass in (1e-4, 2e-4):        # dry mass, and with wetness.mass_gain = 1 at S = 1
         st.mass[:] = wet_mass
+        st.update_inverse_mass()
         force, _ = cohesion_of(st, u_atten=5.0)
         accel = force / st.mass[:, None]
         middle = slice(8, 24)
@@ -207,6 +209,7 @@ def overlapping_strands(seed, n_strands=30, m=6):
     far[m:, 0] += 0.0021                                     # 2.1 mm from the first: clear
     st = make_state(np.concatenate([crammed, far]), [m] * (n_strands + 2))
     st.mass[:] = rng.uniform(1e-4, 3e-4, st.n)
+    st.update_inverse_mass()
     return st
 
 
@@ -241,6 +244,7 @@ def test_separation_moves_nothing_when_all_are_apart():
 def test_separation_of_one_pair_is_mass_weighted():
     st = two_strands(gap=0.001, m=3)                        # 1 mm apart, R = 2 mm
     st.mass[:] = [1e-4, 1e-4, 1e-4, 1e-4, 1e-4, 3e-4]
+    st.update_inverse_mass()
     p = st.x.copy()
     StrandSeparation(st).run(p, st, iterations=1)
     moved = p - st.x
@@ -364,6 +368,7 @@ def scalp_state():
     st.x[:] = st.rest_local
     st.saturation[:] = st.arc
     st.mass[:] = st.mass_dry * (1.0 + st.saturation)
+    st.update_inverse_mass()
     return st
 
 

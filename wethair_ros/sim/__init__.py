@@ -1,7 +1,18 @@
 """The ROS-free wet hair simulator core.
 
 One module per idea of the paper: ``dftl`` (strand dynamics), ``neighbours`` (spatial hash),
-``density`` (eq. 3), ``cohesion`` (eqs. 1-2 and the minimum strand distance), ``saturation``
-(water that moves), ``adaptive`` (Bezier refinement, eq. 4). ``simulator.HairSimulator`` runs
-them in order.
+``density`` (eq. 3, or ``volume`` for its grid estimate), ``cohesion`` (eqs. 1-2),
+``separation`` (the minimum distance between strands), ``exchange`` (water across touching
+strands), ``saturation`` (water along strands, absorption, drips, drying), ``adaptive``
+(Bezier refinement, eq. 4). ``simulator.HairSimulator`` runs them in order.
 """
+
+import os
+
+# numba's parallel kernels run on GNU OpenMP, whose idle threads spin for work by default. With
+# anything else on the cores (the node's DDS and executor threads, the rest of a robot) a
+# parallel region then waits for a spinner the OS has descheduled: on 2 shared cores the
+# default scene stepped in 37-83 ms median and 430-640 ms p90 instead of 25.5 / 27 ms with
+# passive waiting. Read when the OpenMP runtime starts (the first parallel kernel), so it must
+# be set before; a value set by the user wins.
+os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')

@@ -13,9 +13,9 @@ How it moves the hair (``CohesionPass.attract``, every substep, on the predicted
 before the minimum distance): one implicit (backward Euler, diagonal) step, ``dx_i = w_i dt^2
 F_i / (1 + dt^2 K_i)`` with ``K_i = sum_j k_ij (w_i + w_j)``, ``k_ij = |F_ij| / (r - R)`` and
 ``w = 1 / m`` (roots 0), plus the drag of the liquid bridges on the wet neighbours' relative
-displacement (``_bridge_drag``). An explicit force computed once a step and held over the
-substeps made soaked hair ring forever (it adds energy every step, and at p99 moved a particle
-1.3 R in a substep into the minimum-distance projection).
+displacement (summed in the same loop, ``_shifted_pull``). An explicit force computed once a
+step and held over the substeps made soaked hair ring forever (it adds energy every step, and
+at p99 moved a particle 1.3 R in a substep into the minimum-distance projection).
 
 * ``rho``: eq. 3's raw density is dominated by the particle's own strand (5.25 m for a straight
   strand at alpha = 4), so eq. 1 uses ``density.DensityPass.rho_cohesion = density / g``: eq.
@@ -66,7 +66,7 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
-from .separation import _apply_delta, _inverse_mass
+from .separation import _apply_delta
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -179,47 +179,63 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 
 # --- eq. 1 --------------------------------------------------------------------------------
 @njit(cache=True, fastmath=FASTMATH, error_model='numpy')
-def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, lo, hi, runs, sx, sy, sz, s_strand,
-                  s_radius, s_sat, s_rho, s_w, inv_h, norm, scale, s_global):
-    """Eq. 1 with the ``shifted`` kernel on one particle: its force and its stiffness.
+def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, ui, vi, wwi, lo, hi, runs, sx, sy, sz,
+                  s_strand, s_radius, s_sat, s_rho, s_w, su, sv, sw, inv_h, norm, scale,
+                  s_global, inv_support2, rate_dt):
+    """Eq. 1 with the ``shifted`` kernel on one particle, and the drag of its liquid bridges.
 
-    Returns ``(F_x, F_y, F_z, K)``: ``F = sum_j F_ij`` and ``K = sum_j k_ij (w_i + w_j)`` with
-    ``k_ij = |F_ij| / (r - R)`` the secant stiffness of the pair's pull toward contact (finite:
-    the shifted kernel grows in proportion to ``r - R``). The particle's own values are passed
-    as scalars. Branch-free so that it vectorises (every candidate is evaluated, a mask
-    selects: a NaN partner adds nothing). Not inlined at the numba level: that would drop the
-    fast-math flags and the vectorisation.
+    Returns ``(F_x, F_y, F_z, K, G_x, G_y, G_z, C)``: ``F = sum_j F_ij``, ``K = sum_j k_ij
+    (w_i + w_j)`` with ``k_ij = |F_ij| / (r - R)`` the secant stiffness of the pair's pull
+    toward contact (finite: the shifted kernel grows in proportion to ``r - R``), ``G = sum_j
+    c_ij (u_j - u_i)`` and ``C = sum_j c_ij`` with ``c_ij = rate_dt S (1 - r^2 / support^2)``
+    the bridges' drag on the displacements ``u`` (this substep's so far). The particle's own
+    values are passed as scalars. Branch-free so that it vectorises (every candidate is
+    evaluated, a mask selects: a NaN partner adds nothing). Not inlined at the numba level:
+    that would drop the fast-math flags and the vectorisation.
     """
     pair_mean = s_global < 0.0
     fx = 0.0
     fy = 0.0
     fz = 0.0
     stiff = 0.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    c_sum = 0.0
     for t in range(runs):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             dx = xi - sx[kk]
             dy = yi - sy[kk]
             dz = zi - sz[kk]
-            r = math.sqrt(dx * dx + dy * dy + dz * dz)
+            r2 = dx * dx + dy * dy + dz * dz
+            r = math.sqrt(r2)
             big_r = ri + s_radius[kk]
             u = (r - big_r) * inv_h + Q0
             b = (1.0 - u) * u
             a = b * b * b
             a = 2.0 * a - 1.0 / 64.0 if u <= 0.5 else a
             s = 0.5 * (si + s_sat[kk]) if pair_mean else s_global
-            pull = (r > big_r) & (u < 1.0) & (a > 0.0) & (s_strand[kk] != strand_i)
+            other = s_strand[kk] != strand_i
+            pull = (r > big_r) & (u < 1.0) & (a > 0.0) & other
             magnitude = scale * s * (rhoi * s_rho[kk]) * (norm * a)
             f = -magnitude / r
             fx += f * dx if pull else 0.0
             fy += f * dy if pull else 0.0
             fz += f * dz if pull else 0.0
             stiff += magnitude / (r - big_r) * (wi + s_w[kk]) if pull else 0.0
-    return fx, fy, fz, stiff
+            w = 1.0 - r2 * inv_support2
+            near = (w > 0.0) & other
+            c = rate_dt * s * w
+            gx += c * (su[kk] - ui) if near else 0.0
+            gy += c * (sv[kk] - vi) if near else 0.0
+            gz += c * (sw[kk] - wwi) if near else 0.0
+            c_sum += c if near else 0.0
+    return fx, fy, fz, stiff, gx, gy, gz, c_sum
 
 
 @njit(cache=True, error_model='numpy')
-def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w, code, h,
-              support2, scale, s_global):
+def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w, su, sv, sw,
+              code, h, support2, scale, s_global, rate_dt):
     """``_shifted_pull`` in any reading of eq. 2, for sorted particle ``k`` (scalar)."""
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
@@ -227,19 +243,28 @@ def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w
     fy = 0.0
     fz = 0.0
     stiff = 0.0
+    gx = 0.0
+    gy = 0.0
+    gz = 0.0
+    c_sum = 0.0
     for t in range(runs):
         for kk in range(lo[t], hi[t]):
             dx = sx[k] - sx[kk]
             dy = sy[k] - sy[kk]
             dz = sz[k] - sz[kk]
             r2 = dx * dx + dy * dy + dz * dz
-            if not r2 <= support2 or s_strand[kk] == s_strand[k]:
+            if not r2 < support2 or s_strand[kk] == s_strand[k]:
                 continue                          # too far, or own strand: no cohesion
             s = 0.5 * (s_sat[k] + s_sat[kk]) if s_global < 0.0 else s_global
+            c = rate_dt * s * (1.0 - r2 / support2)
+            gx += c * (su[kk] - su[k])
+            gy += c * (sv[kk] - sv[k])
+            gz += c * (sw[kk] - sw[k])
+            c_sum += c
             r = math.sqrt(r2)
             big_r = s_radius[k] + s_radius[kk]
-            c = _kernel(code, r, big_r, h, inv_h, norm)
-            magnitude = scale * s * (s_rho[k] * s_rho[kk]) * c
+            magnitude = scale * s * (s_rho[k] * s_rho[kk]) * _kernel(code, r, big_r, h, inv_h,
+                                                                     norm)
             if not magnitude > 0.0:
                 continue
             f = -magnitude / r
@@ -247,36 +272,7 @@ def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w
             fy += f * dy
             fz += f * dz
             stiff += magnitude / (r - big_r) * (s_w[k] + s_w[kk])
-    return fx, fy, fz, stiff
-
-
-@njit(cache=True, fastmath=FASTMATH, error_model='numpy')
-def _bridge_drag(xi, yi, zi, si, strand_i, lo, hi, runs, sx, sy, sz, s_strand, s_sat, su, sv,
-                 sw, ui, vi, wi, inv_support2, rate_dt, s_global):
-    """Liquid-bridge drag on one particle: ``sum_j c_ij (u_j - u_i)`` and ``sum_j c_ij``.
-
-    ``u`` is a particle's displacement in this substep so far, ``c_ij = rate_dt * S *
-    (1 - r^2 / support^2)`` for other-strand particles within the support (in contact too).
-    """
-    pair_mean = s_global < 0.0
-    dx_sum = 0.0
-    dy_sum = 0.0
-    dz_sum = 0.0
-    c_sum = 0.0
-    for t in range(runs):
-        for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-            dx = xi - sx[kk]
-            dy = yi - sy[kk]
-            dz = zi - sz[kk]
-            w = 1.0 - (dx * dx + dy * dy + dz * dz) * inv_support2
-            s = 0.5 * (si + s_sat[kk]) if pair_mean else s_global
-            near = (w > 0.0) & (s_strand[kk] != strand_i)
-            c = rate_dt * s * w if near else 0.0
-            dx_sum += c * (su[kk] - ui)
-            dy_sum += c * (sv[kk] - vi)
-            dz_sum += c * (sw[kk] - wi)
-            c_sum += c
-    return dx_sum, dy_sum, dz_sum, c_sum
+    return fx, fy, fz, stiff, gx, gy, gz, c_sum
 
 
 @njit(cache=True, parallel=True, error_model='numpy')
@@ -291,7 +287,9 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
     ``_shifted_pull``): a weak pull (``dt^2 K_i << 1``) moves the particle exactly as eq. 1's
     force would, ``dt^2 F_i / m_i``; a stiff one at most closes the gap to contact, shared by
     inverse mass, so the pull can never throw a particle past its partners. Roots (``w = 0``)
-    do not move.
+    do not move. Then the drag of the liquid bridges (``drag`` in 1/s, within ``support``):
+    the displacement moves toward the neighbours' by ``G / (1 + C)`` (see ``_shifted_pull``),
+    summed in the same loop over the candidates.
 
     Sorted-order inputs ``s_*``, ``out`` (N, 3) by particle id; ``support`` bounds the
     kernel's support for every pair (<= the cell size); ``scale = delta * U_atten``;
@@ -307,6 +305,7 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
     norm = 32.0 * inv_h * inv_h * inv_h
     support2 = support * support
     dt2 = dt * dt
+    rate_dt = drag * dt
     chunks = lo_runs.shape[0]
     for c in prange(chunks):
         k0, k1 = chunk_range(c, n, chunks)
@@ -318,24 +317,21 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
             runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
                                           cell_start, mask, lo, hi, runs, last)
             if code == SHIFTED:
-                fx, fy, fz, stiff = _shifted_pull(sx[k], sy[k], sz[k], s_radius[k], s_sat[k],
-                                                  s_rho[k], s_w[k], s_strand[k], lo, hi, runs,
-                                                  sx, sy, sz, s_strand, s_radius, s_sat,
-                                                  s_rho, s_w, inv_h, norm, scale, s_global)
+                fx, fy, fz, stiff, gx, gy, gz, c_sum = _shifted_pull(
+                    sx[k], sy[k], sz[k], s_radius[k], s_sat[k], s_rho[k], s_w[k], s_strand[k],
+                    su[k], sv[k], sw[k], lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat,
+                    s_rho, s_w, su, sv, sw, inv_h, norm, scale, s_global, 1.0 / support2,
+                    rate_dt)
             else:
-                fx, fy, fz, stiff = _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius,
-                                              s_sat, s_rho, s_w, code, h, support2, scale,
-                                              s_global)
+                fx, fy, fz, stiff, gx, gy, gz, c_sum = _any_pull(
+                    k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w, su, sv,
+                    sw, code, h, support2, scale, s_global, rate_dt)
             if dt > 0.0:
                 move = s_w[k] * dt2 / (1.0 + dt2 * stiff)
                 fx *= move
                 fy *= move
                 fz *= move
-                if drag > 0.0 and s_w[k] > 0.0:
-                    gx, gy, gz, c_sum = _bridge_drag(sx[k], sy[k], sz[k], s_sat[k], s_strand[k],
-                                                     lo, hi, runs, sx, sy, sz, s_strand, s_sat,
-                                                     su, sv, sw, su[k], sv[k], sw[k],
-                                                     1.0 / support2, drag * dt, s_global)
+                if s_w[k] > 0.0:
                     fx += gx / (1.0 + c_sum)
                     fy += gy / (1.0 + c_sum)
                     fz += gz / (1.0 + c_sum)
@@ -373,7 +369,6 @@ class CohesionPass:
         self.s_sat = np.zeros(n)
         self.s_rho = np.zeros(n)
         self.s_w = np.zeros(n)
-        self.inv_mass = np.zeros(n)
         self.delta_p = np.zeros((n, 3))
         self.moved = np.zeros((n, 3))         # displacement in the substep so far (drag)
         self.su = np.zeros(n)
@@ -430,18 +425,16 @@ class CohesionPass:
             return False
         g = self.grid
         g.build(x, n)
-        _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
         gather_sorted(g.entries, n, state.saturation, self.s_sat)
         gather_sorted(g.entries, n, rho, self.s_rho)
-        gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+        gather_sorted(g.entries, n, state.inv_mass, self.s_w)
         drag = self.drag if dt > 0.0 else 0.0
-        if drag > 0.0:
-            np.subtract(x[:n], state.x[:n], out=self.moved[:n])
-            gather_sorted(g.entries, n, self.moved[:, 0], self.su)
-            gather_sorted(g.entries, n, self.moved[:, 1], self.sv)
-            gather_sorted(g.entries, n, self.moved[:, 2], self.sw)
+        np.subtract(x[:n], state.x[:n], out=self.moved[:n])   # 0 for the forces (x is state.x)
+        gather_sorted(g.entries, n, self.moved[:, 0], self.su)
+        gather_sorted(g.entries, n, self.moved[:, 1], self.sv)
+        gather_sorted(g.entries, n, self.moved[:, 2], self.sw)
         cohesion_pass(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
                       g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
                       self.s_rho, self.s_w, self.code, self.h, self.support, scale, s_global,

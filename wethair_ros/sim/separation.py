@@ -95,12 +95,6 @@ def _apply_delta(p, delta, n):
         p[i, 2] += delta[i, 2]
 
 
-@njit(cache=True)
-def _inverse_mass(mass, is_root, n, w):
-    for i in range(n):
-        w[i] = 0.0 if is_root[i] else 1.0 / mass[i]
-
-
 def separate_strands_reference(p, strand, radius, inv_mass, iterations):
     """``StrandSeparation.run`` by brute force in NumPy; returns the new positions."""
     p = np.array(p, dtype=np.float64)
@@ -277,7 +271,6 @@ class StrandSeparation:
         self.skin = SKIN * self.reach
         self.contacts_list = ContactList(n, self.reach + self.skin)
         self.grid = SpatialHash(n, POINT_CELL * self.reach)
-        self.inv_mass = np.zeros(n)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
         self.s_w = np.zeros(n)
@@ -297,7 +290,6 @@ class StrandSeparation:
         of the last iteration (0: converged, the iterations stopped early).
         """
         n = state.n
-        _inverse_mass(state.mass, state.is_root, n, self.inv_mass)
         iterations = self.iterations if iterations is None else int(iterations)
         cl = self.contacts_list
         g = cl.grid
@@ -309,7 +301,7 @@ class StrandSeparation:
                     _scatter_rows(self.rows, g.entries, n, p)
                 if not cl.build(p, state, 1.0, self.skin):
                     return self._run_on_grid(p, state, iterations - it)
-                gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+                gather_sorted(g.entries, n, state.inv_mass, self.s_w)
                 _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
                 self.list_builds += 1
                 listed = True
@@ -334,7 +326,7 @@ class StrandSeparation:
             g.build(p, n)
             gather_sorted(g.entries, n, state.strand, self.s_strand)
             gather_sorted(g.entries, n, state.radius, self.s_radius)
-            gather_sorted(g.entries, n, self.inv_mass, self.s_w)
+            gather_sorted(g.entries, n, state.inv_mass, self.s_w)
             separation_step(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell,
                             g.inv_slab, g.mask, g.lo, g.hi, self.reach, self.s_strand,
                             self.s_radius, self.s_w, self.delta, self.contacts)

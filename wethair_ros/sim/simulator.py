@@ -209,6 +209,7 @@ class HairSimulator:
         self._guard()   # state written from outside since the last step never reaches a pass
         st.x_prev[:] = st.x
         self._timed('saturation', self._saturation, dt)
+        st.update_inverse_mass()   # the masses follow the saturation; fixed over the substeps
         self._timed('dftl', self._dynamics, dt)
         self.stage_ms['dftl'] -= self.stage_ms['cohesion']   # timed inside the substeps
         self._guard()
@@ -309,6 +310,7 @@ class HairSimulator:
         wet = bad_water[st.strand]
         st.saturation[wet] = self.wetness_target * st.arc[wet] ** p['wetness.tip_exponent']
         st.mass[wet] = st.mass_dry[wet] * (1.0 + p['wetness.mass_gain'] * st.saturation[wet])
+        st.update_inverse_mass()
 
     def _refine(self):
         """Adaptive sampling (paper II.2): guides + Bezier particles where wet strands bend."""

@@ -48,10 +48,17 @@ class HairState:
         # Porous particle fields.
         self.mass_dry = np.full(n, float(mass_dry))
         self.mass = self.mass_dry.copy()
+        self.inv_mass = np.zeros(n)        # 1 / mass, 0 at the roots (they never move)
         self.radius = np.full(n, float(hair_radius))
         self.saturation = np.zeros(n)
         self.density = np.zeros(n)         # eq. 3 over all neighbours
         self.density_other = np.zeros(n)   # eq. 3 over particles of other strands only
+        self.update_inverse_mass()
+
+    def update_inverse_mass(self):
+        """``inv_mass`` from ``mass``: call after the masses change (the saturation pass)."""
+        np.divide(1.0, self.mass, out=self.inv_mass)
+        self.inv_mass[self.strand_offset] = 0.0
 
     def strand_slice(self, s):
         """Index range of strand ``s``."""
