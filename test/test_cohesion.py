@@ -120,8 +120,7 @@ def cohesion_of(st, reading='shifted', s_mean='pair', u_atten=U_ATTEN, delta=0.0
     dp = DensityPass(st, 4 * st.d0)
     dp.run(st)
     cp = CohesionPass(st, H, reading, delta, u_atten, s_mean)
-    cp.forces(st, dp.rho_cohesion)
-    return st.force.copy(), dp
+    return cp.forces(st, dp.rho_cohesion), dp
 
 
 def test_two_soaked_strands_attract_comparably_to_gravity():
@@ -159,7 +158,6 @@ def test_dry_hair_feels_no_cohesion():
     st, _ = random_cloud(12)
     st.saturation[:] = 0.0
     for s_mean in ('pair', 'global'):
-        st.force[:] = 1.0
         force, _ = cohesion_of(st, s_mean=s_mean)
         assert np.all(force == 0.0)
 
@@ -378,9 +376,9 @@ def test_scalp_forces_cancel_and_separation_converges():
     dp = DensityPass(st, 4 * st.d0)
     dp.run(st)
     cp = CohesionPass(st)
-    cp.forces(st, dp.rho_cohesion)
-    assert np.abs(st.force.sum(axis=0)).max() < 1e-12 * np.abs(st.force).sum()
-    accel = np.linalg.norm(st.force / st.mass[:, None], axis=1)
+    force = cp.forces(st, dp.rho_cohesion)
+    assert np.abs(force.sum(axis=0)).max() < 1e-12 * np.abs(force).sum()
+    accel = np.linalg.norm(force / st.mass[:, None], axis=1)
     assert 0.5 < np.median(accel[st.saturation > 0.5]) < 20.0
     p = st.x.copy()
     assert StrandSeparation(st).run(p, st, iterations=60) == 0

@@ -358,7 +358,7 @@ def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted',
 
 
 class CohesionPass:
-    """Eq. 1 every step, into ``state.force`` (overwritten) or a given (N, 3) array."""
+    """Eq. 1: ``attract`` moves predicted positions every substep, ``forces`` reports them."""
 
     def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair'):
@@ -395,12 +395,13 @@ class CohesionPass:
         self.grid.set_cell_size(self.support)
 
     def forces(self, state, rho, out=None):
-        """Eq. 1's total force on every particle into ``out`` (default ``state.force``).
+        """Eq. 1's total force on every particle, (N, 3), into ``out`` (default: a new array).
 
         ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``, capped). The simulator
-        moves particles with ``attract``; the forces are for tests and diagnostics.
+        moves particles with ``attract``; the forces are for tests and diagnostics (never into
+        ``state.force``, which the prediction would add to the next step).
         """
-        out = state.force if out is None else out
+        out = np.zeros((state.n, 3)) if out is None else out
         self._evaluate(state.x, state, rho, 0.0, out)
         return out
 

@@ -42,7 +42,8 @@ class HairState:
         self.v = np.zeros((n, 3))          # velocities
         self.p = np.zeros((n, 3))          # predicted positions (DFTL scratch)
         self.correction = np.zeros((n, 3))  # FTL corrections d_i of the last substep
-        self.force = np.zeros((n, 3))      # external force of this step (cohesion)
+        self.force = np.zeros((n, 3))      # external force (N) in predict; 0 unless set (eq. 1
+        #                                    moves positions, see cohesion.attract)
         self.contact = np.zeros(n, dtype=np.bool_)  # touched the head in the last substep
 
         # Porous particle fields.
