@@ -135,3 +135,27 @@ def test_water_balance_and_bounds_over_1000_steps():
     balance = water.absorbed - water.dripped - water.evaporated
     assert water.absorbed > 0 and water.evaporated > 0
     assert abs(balance - change) <= 1e-6 * water.absorbed
+
+
+def test_a_copy_of_the_state_continues_the_same_simulation():
+    """Everything that carries over between steps lives in the state (and the head pose)."""
+    params = {'groom.kind': 'scalp', 'groom.strands': 60, 'groom.particles_per_strand': 12,
+              'wetness.initial': 1.0, 'adaptive.enabled': True, 'adaptive.hysteresis_deg': 15.0}
+    sim = HairSimulator(params)
+    for k in range(12):
+        sim.set_head_pose(*vigorous_pose(k / 30.0))
+        sim.step(1.0 / 30.0)
+    assert sim.state.drip_pending.any() and sim.state.was_refined.any()   # both carried over
+    twin = HairSimulator(params)
+    twin.state.copy_from(sim.state)
+    twin.set_head_pose(sim.head.position, sim.head.quaternion)
+    twin.head.jump_to_target()
+    for k in range(12, 18):
+        for s in (sim, twin):
+            s.set_head_pose(*vigorous_pose(k / 30.0))
+            s.step(1.0 / 30.0)
+    np.testing.assert_array_equal(twin.state.x, sim.state.x)
+    np.testing.assert_array_equal(twin.state.saturation, sim.state.saturation)
+    assert twin.output.count == sim.output.count          # refinement kept its hysteresis
+    np.testing.assert_array_equal(twin.output.positions, sim.output.positions)
+    assert twin.drips == sim.drips

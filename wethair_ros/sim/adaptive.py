@@ -436,11 +436,12 @@ class AdaptiveSampler:
     ``backend='numba'`` runs the kernels, ``'numpy'`` the reference (same results, for tests).
     After ``run``: ``wanted``/``refused`` refined particles, ``wanted_corners``/
     ``refused_corners``, ``angle`` (bend angle per guide, degrees), ``accept_k`` (Bezier
-    samples per guide, 0 = not refined) and ``was_refined`` (hysteresis state).
+    samples per guide, 0 = not refined) and ``was_refined`` (hysteresis state: pass the
+    state's ``HairState.was_refined`` so that it carries over with the state).
     """
 
     def __init__(self, n_guides, n_strands, max_per_segment=4, budget=65536,
-                 density_eps=1e-12, backend='numba'):
+                 density_eps=1e-12, backend='numba', was_refined=None):
         if backend not in ('numba', 'numpy'):
             raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
         self.n_guides = int(n_guides)
@@ -461,7 +462,8 @@ class AdaptiveSampler:
         self.curve_offset = np.zeros(self.n_strands, dtype=np.int32)
         self.curve_count = np.zeros(self.n_strands, dtype=np.int32)
         # Per-guide state and scratch.
-        self.was_refined = np.zeros(n, dtype=np.bool_)
+        self.was_refined = was_refined if was_refined is not None else np.zeros(
+            n, dtype=np.bool_)
         self.angle = np.zeros(n)
         self.want_k = np.zeros(n, dtype=np.int32)
         self.accept_k = np.zeros(n, dtype=np.int32)

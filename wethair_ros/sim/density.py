@@ -148,7 +148,7 @@ class DensityPass:
     def __init__(self, state, h, reference='rest'):
         self.reference = check_reference(reference)
         self.grid = SpatialHash(state.n, h, slabs=SLABS)
-        self.rho_cohesion = np.zeros(state.n)
+        self.rho_cohesion = state.rho_cohesion   # the state's (read by the next step's eq. 1)
         self.sorted_mass = np.zeros(state.n)
         self.sorted_strand = np.zeros(state.n, dtype=np.int32)
         self.kernel_sum = np.zeros(state.n)     # g: rest-shape kernel sum, dimensionless

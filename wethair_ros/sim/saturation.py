@@ -289,8 +289,8 @@ class SaturationPass:
         self.max_ratio_diff = self._max_ratio(self.cond_diff)
         self.max_ratio_grav = self._max_ratio(self.cond_grav)
 
-        self.stiffness_scale = np.ones(n)
-        self.damping_scale = np.ones(n)
+        self.stiffness_scale = state.stiffness_scale   # the state's arrays (carried over)
+        self.damping_scale = state.damping_scale
         self.absorbed = 0.0
         self.dripped = 0.0
         self.evaporated = 0.0
@@ -302,7 +302,7 @@ class SaturationPass:
         self._target = np.zeros(n)
         self._slope = np.zeros(n)
         self._sat_start = np.zeros(n)
-        self._drip_pending = np.zeros(s)            # kg dripped per tip, not yet a whole drop
+        self._drip_pending = state.drip_pending      # kg dripped per tip, not yet a whole drop
         self._strand_water = np.zeros((s, 4))       # kg absorbed, dripped, evaporated, clamped
         self._step_water = np.zeros(4)
         self._strand_drops = np.zeros(s, dtype=np.int64)

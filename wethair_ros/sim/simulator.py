@@ -76,7 +76,8 @@ class HairSimulator:
                                      s_mean=p['cohesion.s_mean'])
         self.separation = StrandSeparation(st)
         self.exchange = WaterExchange(st)
-        self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'])
+        self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'],
+                                       was_refined=st.was_refined)
         self.output = None
         # Render strands: drawn around the guides from their state, never fed back (no physics).
         per_guide = p['render.strands_per_guide']

@@ -54,7 +54,19 @@ class HairState:
         self.saturation = np.zeros(n)
         self.density = np.zeros(n)         # eq. 3 over all neighbours
         self.density_other = np.zeros(n)   # eq. 3 over particles of other strands only
+        # Carried over from one step to the next by the passes that write them.
+        self.rho_cohesion = np.zeros(n)    # eq. 1's density (the density pass, last step's end)
+        self.stiffness_scale = np.ones(n)  # wet hair is stiffer ... (the saturation pass)
+        self.damping_scale = np.ones(n)    # ... and more damped
+        self.drip_pending = np.zeros(self.n_strands)   # kg dripped per tip, not yet a drop
+        self.was_refined = np.zeros(n, dtype=np.bool_)  # refinement hysteresis (adaptive)
         self.update_inverse_mass()
+
+    def copy_from(self, other):
+        """Take every array of ``other`` (a state of the same groom): a snapshot, a clone."""
+        for name, value in vars(other).items():
+            if isinstance(value, np.ndarray):
+                getattr(self, name)[...] = value
 
     def update_inverse_mass(self):
         """``inv_mass`` from ``mass``: call after the masses change (the saturation pass)."""

@@ -272,7 +272,7 @@ class VolumePass(DensityPass):
         self.state = state
         self.reference = check_reference(reference)
         self.grid = VolumeGrid(state, cell_factor)
-        self.rho_cohesion = np.zeros(state.n)
+        self.rho_cohesion = state.rho_cohesion   # the state's (read by the next step's eq. 1)
         self.kernel_sum = np.zeros(state.n)
         segments = state.rest_length[state.rest_length > 0]
         self.shortest = float(segments.min()) if segments.size else 1.0

@@ -96,26 +96,14 @@ class Constants:
 def clone_simulator(sim):
     """A new simulator with ``sim``'s parameters, groom and current state (a deep copy)."""
     twin = HairSimulator(sim.params, groom=sim.groom)
-    copy_state(sim, twin)
+    twin.state.copy_from(sim.state)
     twin.head.position = sim.head.position.copy()
     twin.head.quaternion = sim.head.quaternion.copy()
     twin.head.target_position = sim.head.target_position.copy()
     twin.head.target_quaternion = sim.head.target_quaternion.copy()
     twin.wetness_target = sim.wetness_target
-    twin.water.stiffness_scale[:] = sim.water.stiffness_scale
-    twin.water.damping_scale[:] = sim.water.damping_scale
-    twin.water._drip_pending[:] = sim.water._drip_pending
-    twin.density_pass.rho_cohesion[:] = sim.density_pass.rho_cohesion
-    twin.sampler.was_refined[:] = sim.sampler.was_refined
     twin.steps, twin.sim_time = sim.steps, sim.sim_time
     return twin
-
-
-def copy_state(source, target):
-    """Copy every array of ``source.state`` into ``target.state`` (simulators)."""
-    for name, value in vars(source.state).items():
-        if isinstance(value, np.ndarray):
-            getattr(target.state, name)[...] = value
 
 
 class BaselinePipeline:
@@ -312,8 +300,8 @@ class NumpyPipeline(BaselinePipeline):
         super().__init__(sim)
         st = self.sim.state
         self.sampler = AdaptiveSampler(st.n, st.n_strands, self.sim.sampler.max_per_segment,
-                                       self.sim.sampler.budget, backend='numpy')
-        self.sampler.was_refined[:] = self.sim.sampler.was_refined
+                                       self.sim.sampler.budget, backend='numpy',
+                                       was_refined=st.was_refined)
         self.m = int(st.strand_count[0])
         if not np.all(st.strand_count == self.m):
             raise ValueError('the NumPy DFTL reference needs strands of equal length')
