@@ -14,9 +14,8 @@ import math
 import numpy as np
 import pytest
 
+from references import density_reference, exchange_across_strands_reference
 from wethair_ros.tools import baselines, bench
-from wethair_ros.sim.exchange import exchange_across_strands_reference
-from wethair_ros.sim.density import density_reference
 from wethair_ros.sim.motion import shake
 from wethair_ros.sim.simulator import HairSimulator
 

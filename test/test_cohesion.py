@@ -9,10 +9,12 @@ import time
 import numpy as np
 import pytest
 
+from references import (cohesion_reference, exchange_across_strands_reference,
+                        separate_strands_reference)
 from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, cohesion_kernel,
-                                      cohesion_reference, kernel_c, kernel_support)
-from wethair_ros.sim.exchange import WaterExchange, exchange_across_strands_reference
-from wethair_ros.sim.separation import StrandSeparation, separate_strands_reference
+                                      kernel_c, kernel_support)
+from wethair_ros.sim.exchange import WaterExchange
+from wethair_ros.sim.separation import StrandSeparation
 from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
 from wethair_ros.sim.state import HairState

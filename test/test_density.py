@@ -5,7 +5,8 @@ import itertools
 import numpy as np
 import pytest
 
-from wethair_ros.sim.density import DensityPass, density_reference, isolated_kernel_sum
+from references import density_reference
+from wethair_ros.sim.density import DensityPass, isolated_kernel_sum
 from wethair_ros.sim.state import HairState
 
 

@@ -3,8 +3,9 @@
 import numpy as np
 import pytest
 
+from references import neighbours_reference
 from wethair_ros.sim.neighbours import (DISJOINT_TABLE, MAX_DISJOINT_RUN, SpatialHash, cell_runs,
-                                        hash_cell, neighbours_reference, next_power_of_two)
+                                        hash_cell, next_power_of_two)
 
 
 def clouds(seed=0):

@@ -341,22 +341,6 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
             out[i, 2] = fz
 
 
-def cohesion_reference(x, rho, saturation, strand, radius, h, reading='shifted', delta=DELTA,
-                       u_atten=U_ATTEN, s_mean='pair'):
-    """Eq. 1 by brute force O(N^2) in NumPy: the (N, 3) total cohesion force per particle."""
-    d = x[:, None, :] - x[None, :, :]
-    r = np.sqrt((d ** 2).sum(axis=2))
-    c = cohesion_kernel(r, radius[:, None] + radius[None, :], h, reading)
-    if s_mean == 'pair':
-        s = 0.5 * (saturation[:, None] + saturation[None, :])
-    else:
-        s = np.full_like(r, saturation.mean())
-    pull = (strand[:, None] != strand[None, :]) & (c > 0.0)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        f = np.where(pull, -delta * u_atten * s * (rho[:, None] * rho[None, :]) * c / r, 0.0)
-    return (f[:, :, None] * d).sum(axis=1)
-
-
 class CohesionPass:
     """Eq. 1: ``attract`` moves predicted positions every substep, ``forces`` reports them."""
 

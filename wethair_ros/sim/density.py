@@ -95,15 +95,6 @@ def kernel_w(r2, h):
     return np.where(r2 <= h * h, 1.0 - r2 / (h * h), 0.0)
 
 
-def density_reference(x, mass, strand, h):
-    """Brute force O(N^2) eq. 3: ``(density, density_other)`` (for tests, N <= a few 1000)."""
-    x = np.asarray(x, dtype=np.float64)
-    r2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
-    w = kernel_w(r2, h) * mass[None, :]
-    other = strand[:, None] != strand[None, :]
-    return w.sum(axis=1), (w * other).sum(axis=1)
-
-
 def capped_rho(rho_cohesion, mass, rho_max, out):
     """Eq. 1's ``rho`` into ``out``: ``rho_cohesion`` capped at ``rho_max`` masses.
 

@@ -124,27 +124,6 @@ def _apply_water(saturation, water_capacity, water_in, n):
             saturation[i] = min(max(s, 0.0), 1.0)   # round-off only: S_new is convex
 
 
-def exchange_across_strands_reference(x, saturation, water_capacity, strand, radius, rate, dt,
-                                      contact=CONTACT):
-    """``WaterExchange.run`` by brute force in NumPy; returns the new saturations."""
-    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
-    reach = contact * (radius[:, None] + radius[None, :])
-    touch = (strand[:, None] != strand[None, :]) & (d2 < reach * reach)
-    counts = touch.sum(axis=1)
-    k_rate = 1.0 - np.exp(-rate * dt)
-    k_pair = np.minimum(k_rate, 1.0 / np.maximum(np.maximum(counts[:, None], counts[None, :]),
-                                                 1))
-    cap_sum = water_capacity[:, None] + water_capacity[None, :]
-    with np.errstate(divide='ignore', invalid='ignore'):
-        c = np.where(cap_sum > 0.0,
-                     water_capacity[:, None] * water_capacity[None, :] / cap_sum, 0.0)
-    q = np.where(touch, k_pair * c * (saturation[None, :] - saturation[:, None]), 0.0)
-    water_in = q.sum(axis=1)
-    with np.errstate(divide='ignore', invalid='ignore'):
-        s = np.where(water_capacity > 0.0, saturation + water_in / water_capacity, saturation)
-    return np.clip(s, 0.0, 1.0)
-
-
 class WaterExchange:
     """Saturation diffusion between touching particles of different strands, conserving water.
 

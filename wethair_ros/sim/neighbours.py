@@ -378,14 +378,6 @@ class SpatialHash:
         return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
-def neighbours_reference(x, radius):
-    """Brute force O(N^2): all pairs ``i < j`` with ``|x_i - x_j| <= radius``, sorted (M, 2)."""
-    x = np.asarray(x, dtype=np.float64)
-    d2 = ((x[:, None, :] - x[None, :, :]) ** 2).sum(axis=2)
-    i, j = np.nonzero(np.triu(d2 <= radius * radius, k=1))
-    return np.column_stack([i, j]).astype(np.int64)
-
-
 @njit(cache=True, parallel=True)
 def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, lo_runs,
                 hi_runs, s_strand, s_radius, factor, skin, first, second, found):

@@ -95,31 +95,6 @@ def _apply_delta(p, delta, n):
         p[i, 2] += delta[i, 2]
 
 
-def separate_strands_reference(p, strand, radius, inv_mass, iterations):
-    """``StrandSeparation.run`` by brute force in NumPy; returns the new positions."""
-    p = np.array(p, dtype=np.float64)
-    n = len(p)
-    big_r = radius[:, None] + radius[None, :]
-    w_sum = inv_mass[:, None] + inv_mass[None, :]
-    index = np.arange(n)
-    for _ in range(iterations):
-        d = p[:, None, :] - p[None, :, :]
-        r = np.sqrt((d ** 2).sum(axis=2))
-        near = (strand[:, None] != strand[None, :]) & (r < big_r) & (w_sum > 0.0)
-        coincident = near & ~(r > 1e-9 * big_r)
-        axis = np.where(index[:, None] < index[None, :], 1.0, -1.0)
-        d = np.where(coincident[:, :, None], 0.0, d)
-        d[:, :, 0] = np.where(coincident, axis, d[:, :, 0])
-        with np.errstate(divide='ignore', invalid='ignore'):
-            share = np.where(near, inv_mass[:, None] / w_sum, 0.0)
-            length = np.where(coincident, big_r, (big_r - r) / r)
-            scale = np.where(near, share * length, 0.0)
-        count = near.sum(axis=1)
-        step = (scale[:, :, None] * d).sum(axis=1) / np.maximum(count, 1)[:, None]
-        p += step
-    return p
-
-
 # Rows of the separation's working array, one row (one cache line) per sorted particle: the
 # partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
 # 3-4x faster than separate arrays.
