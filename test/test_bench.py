@@ -16,7 +16,7 @@ import pytest
 
 from references import density_reference, exchange_across_strands_reference
 from wethair_ros.tools import baselines, bench
-from wethair_ros.sim.motion import shake
+from wethair_ros.motion import shake
 from wethair_ros.sim.simulator import HairSimulator
 
 DT = 1.0 / 60.0

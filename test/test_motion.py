@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from wethair_ros.sim.motion import (make_motion, make_wetness_schedule, MOTIONS,
-                                    MotionFileError)
+from wethair_ros.motion import (make_motion, make_wetness_schedule, MOTIONS,
+                                MotionFileError)
 from wethair_ros.sim.transforms import (IDENTITY, quat_angle, quat_conjugate,
                                         quat_from_axis_angle, quat_multiply, quat_normalize,
                                         quat_rotate, quat_slerp, quat_to_matrix)

@@ -19,7 +19,7 @@ from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from std_msgs.msg import Float32
 
 from wethair_ros.pose_player import PosePlayer
-from wethair_ros.sim.motion import make_motion
+from wethair_ros.motion import make_motion
 from wethair_ros.sim.transforms import quat_angle
 
 pytestmark = pytest.mark.ros

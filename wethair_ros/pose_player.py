@@ -3,7 +3,7 @@
 Publishes ``head_pose`` (geometry_msgs/PoseStamped, sensor-data QoS) at ``rate_hz`` and, unless
 ``wetness_schedule`` is 'none', ``wetness`` (std_msgs/Float32, reliable, depth 10) at
 ``wetness_rate_hz``. The motions and schedules are the pure functions of
-``wethair_ros.sim.motion``; motion time 0 is the first timer tick (``start_time``), so the pose
+``wethair_ros.motion``; motion time 0 is the first timer tick (``start_time``), so the pose
 stamped ``s`` is ``motion(s - start_time)``. Timers run on the node's clock: wall time, or
 /clock with ``use_sim_time``. Changing a motion or wetness parameter at run time restarts that
 motion (or schedule) from time 0.
@@ -30,8 +30,8 @@ from std_msgs.msg import Float32
 
 from wethair_ros.parameters import Param
 from wethair_ros.ros_params import descriptor
-from wethair_ros.sim.motion import (make_motion, make_wetness_schedule, MOTIONS,
-                                    MotionFileError, WETNESS_SCHEDULES)
+from wethair_ros.motion import (make_motion, make_wetness_schedule, MOTIONS,
+                                MotionFileError, WETNESS_SCHEDULES)
 
 NODE_NAME = 'wethair_pose_player'
 
@@ -100,7 +100,7 @@ def build_schedule(config):
 
 
 class PosePlayer(Node):
-    """Publishes ``head_pose`` and ``wetness`` from ``wethair_ros.sim.motion``."""
+    """Publishes ``head_pose`` and ``wetness`` from ``wethair_ros.motion``."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)

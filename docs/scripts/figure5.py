@@ -24,7 +24,7 @@ matplotlib.use('Agg')
 import matplotlib.pyplot as plt  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..'))
-from wethair_ros.sim.motion import nod, shake  # noqa: E402
+from wethair_ros.motion import nod, shake  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 from wethair_ros.sim.transforms import quat_multiply  # noqa: E402
 

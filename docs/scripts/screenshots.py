@@ -36,7 +36,7 @@ REPO = os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', '..')
 sys.path.insert(0, REPO)
 from wethair_ros import parameters  # noqa: E402
 from wethair_ros.rerun_log import RerunLogger  # noqa: E402
-from wethair_ros.sim.motion import AXIS_Y, AXIS_Z  # noqa: E402
+from wethair_ros.motion import AXIS_Y, AXIS_Z  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_multiply  # noqa: E402
 

@@ -55,7 +55,7 @@ from . import baselines
 from ..interface import diagnostic_values
 from .processes import child_env, stop_process
 from ..sim.adaptive import max_turn_angle
-from ..sim.motion import circle, shake
+from ..motion import circle, shake
 from ..sim.simulator import HairSimulator
 
 REPO = pathlib.Path(__file__).resolve().parents[2]

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-from .transforms import IDENTITY, quat_from_axis_angle, quat_normalize, quat_slerp
+from .sim.transforms import IDENTITY, quat_from_axis_angle, quat_normalize, quat_slerp
 
 MOTIONS = ('still', 'nod', 'shake', 'circle', 'walk', 'file')
 WETNESS_SCHEDULES = ('none', 'dry', 'wet', 'cycle')
