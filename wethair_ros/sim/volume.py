@@ -29,8 +29,9 @@ adds them in three phases of columns 3 apart, whose 3-column stencils never over
 gather and the own-strand terms are per particle. Threads do not change a bit of the result.
 
 Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s, h =
-32.2 mm; ``scripts/measure_volume.py``), against the pair pass, relative differences where the
-exact value is above 1 % of its median, one thread of an AMD EPYC shared with other jobs:
+32.2 mm; ``docs/experiments/measure_volume.py``), against the pair pass, relative differences
+where the exact value is above 1 % of its median, one thread of an AMD EPYC shared with other
+jobs:
 
 =========  ==================  ========================  ===================  ============
 cell       ``density`` median  ``density_other`` median  ``density_other``    refinement
