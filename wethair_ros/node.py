@@ -16,7 +16,6 @@ import threading
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
@@ -25,16 +24,11 @@ from rclpy.exceptions import ParameterException
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
-from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import Float32
-from std_srvs.srv import Trigger
-from visualization_msgs.msg import MarkerArray
 
-from wethair_ros import parameters
+from wethair_ros import interface, parameters
 from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
                                   marker_count)
 from wethair_ros.rerun_log import RerunLogger
@@ -103,16 +97,14 @@ class WetHairNode(Node):
         if self.rerun.active:
             self.rerun.log_head_shape(self.sim.head.semi_axes)
 
-        self.points_pub = self.create_publisher(PointCloud2, 'hair/points', 1)
-        self.markers_pub = self.create_publisher(MarkerArray, 'hair/markers', 1)
-        self.render_markers_pub = self.create_publisher(MarkerArray, 'hair/render_markers', 1)
-        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(PoseStamped, 'head_pose', self._on_pose,
-                                 qos_profile_sensor_data,
-                                 callback_group=MutuallyExclusiveCallbackGroup())
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(Float32, 'wetness', self._on_wetness, reliable)
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        self.points_pub = interface.POINTS.publisher(self)
+        self.markers_pub = interface.MARKERS.publisher(self)
+        self.render_markers_pub = interface.RENDER_MARKERS.publisher(self)
+        self.diag_pub = interface.DIAGNOSTICS.publisher(self)
+        interface.HEAD_POSE.subscription(self, self._on_pose,
+                                         callback_group=MutuallyExclusiveCallbackGroup())
+        interface.WETNESS.subscription(self, self._on_wetness)
+        interface.RESET.service(self, self._on_reset)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 

@@ -22,12 +22,12 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, qos_profile_sensor_data, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from rclpy.task import Future
 from rclpy.time import Time
 from std_msgs.msg import Float32
 
+from wethair_ros import interface
 from wethair_ros.parameters import Param
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim.motion import (make_motion, make_wetness_schedule, MOTIONS,
@@ -118,10 +118,9 @@ class PosePlayer(Node):
         # Done when the player should exit (duration reached); signals shut rclpy down instead.
         self.finished = Future()
 
-        self.pose_pub = self.create_publisher(PoseStamped, 'head_pose', qos_profile_sensor_data)
+        self.pose_pub = interface.HEAD_POSE.publisher(self)
         self.pose_timer = self.create_timer(1.0 / self.config['rate_hz'], self._publish_pose)
-        reliable = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-        self.wetness_pub = self.create_publisher(Float32, 'wetness', reliable)
+        self.wetness_pub = interface.WETNESS.publisher(self)
         self.wetness_timer = self.create_timer(1.0 / self.config['wetness_rate_hz'],
                                                self._publish_wetness)
         self.add_on_set_parameters_callback(self._on_set_parameters)
