@@ -36,7 +36,7 @@ from wethair_ros.ros_params import descriptor
 from wethair_ros.sim import placement as placing
 from wethair_ros.sim.groom import from_params as groom_from_params, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
-from wethair_ros.sim.simulator import compile_kernels, HairSimulator
+from wethair_ros.sim.simulator import HairSimulator, warm_up
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
@@ -193,7 +193,7 @@ class WetHairNode(Node):
                                'cached) ...')
         t0 = time.monotonic()
         self.sim = HairSimulator(self.config, groom=groom)
-        compile_kernels(self.config)
+        warm_up(self.config)
         self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
         self._build_messages(self.sim.output)           # and the message builders' kernels
         self.sim.reset()

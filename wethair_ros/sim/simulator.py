@@ -361,19 +361,23 @@ class HairSimulator:
         return self.head.to_world(st.rest_local[st.strand_offset])
 
 
-def compile_kernels(params=None):
+def warm_up(params=None):
     """Compile (or load from numba's cache) the kernels of every pass, on a tiny scene.
 
-    A dry first step skips cohesion and the water exchange, and still hair skips the head
-    collision and refinement, so their kernels would compile later, in the middle of a run
-    (seconds each on a cold cache). Two soaked strands thick enough to touch, on a turning
-    head, run them all. Kernels are compiled per argument type, not size, so the real groom
-    uses the same machine code.
+    Kernels are compiled per argument type, not size or value, so this is all a real groom
+    needs; which ones a run calls depends only on the passes that run. A dry first step skips
+    cohesion and the water exchange, and still hair skips the head collision and refinement:
+    two soaked strands thick enough to touch, on a turning head, run them all, with each
+    ``density.method``. Otherwise they would compile in the middle of a run (seconds each on
+    a cold cache). Returns the last tiny simulator, for warming what reads its output.
     """
-    tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
-                          'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
-                          'wetness.initial': 1.0, 'adaptive.enabled': True})
-    for k in range(4):
-        angle = 0.3 * (k + 1)
-        tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
-        tiny.step(1.0 / 60.0)
+    for method in DENSITY_PASSES:
+        tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
+                              'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
+                              'wetness.initial': 1.0, 'adaptive.enabled': True,
+                              'density.method': method})
+        for k in range(4):
+            angle = 0.3 * (k + 1)
+            tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
+            tiny.step(1.0 / 60.0)
+    return tiny
