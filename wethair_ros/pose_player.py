@@ -18,17 +18,15 @@ import sys
 
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from rclpy.time import Time
 from std_msgs.msg import Float32
 
 from wethair_ros import interface
 from wethair_ros.parameters import Param
+from wethair_ros.ros_main import run_node
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim.motion import (make_motion, make_wetness_schedule, MOTIONS,
                                     MotionFileError, WETNESS_SCHEDULES)
@@ -115,8 +113,6 @@ class PosePlayer(Node):
         self.start_time = None
         self.motion_start = None
         self.schedule_start = None
-        # Done when the player should exit (duration reached); signals shut rclpy down instead.
-        self.finished = Future()
 
         self.pose_pub = interface.HEAD_POSE.publisher(self)
         self.pose_timer = self.create_timer(1.0 / self.config['rate_hz'], self._publish_pose)
@@ -183,7 +179,8 @@ class PosePlayer(Node):
         elapsed = self._elapsed(now)
         duration = self.config['duration']
         if duration > 0.0 and elapsed >= duration:
-            self.finish('duration reached')
+            self.get_logger().info('stopping: duration reached')
+            self.context.try_shutdown()   # as a signal does: rclpy.spin returns
             return
         position, quat = self.motion((now - self.motion_start).nanoseconds * 1e-9)
         msg = PoseStamped()
@@ -201,51 +198,11 @@ class PosePlayer(Node):
         if value is not None:
             self.wetness_pub.publish(Float32(data=float(value)))
 
-    def finish(self, why):
-        """Make ``main`` return (exit 0)."""
-        if not self.finished.done():
-            self.get_logger().info(f'stopping: {why}')
-            self.finished.set_result(why)
-
 
 def main(args=None):
-    """Entry point of ``wethair_pose_player``; returns the exit status."""
-    # rclpy's own handlers for SIGINT and SIGTERM (installed by init) shut the context down and
-    # wake the executor from C, even while it waits; a Python-level SIGTERM handler would only
-    # run when the executor next wakes up. Spin then raises ExternalShutdownException or
-    # KeyboardInterrupt, both a clean exit (0).
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.ALL)
-    # The executor exists before the node can be seen, so no signal interrupts its set-up.
-    executor = SingleThreadedExecutor()
-    node = None
-    status = 0
-    try:
-        node = PosePlayer()
-        executor.add_node(node)
-        # Wake up now and then: a signal that lands just before the executor waits can be
-        # missed by rclpy, which would leave an idle player (use_sim_time, no /clock) asleep.
-        # spin_once, not spin_until_future_complete: in Jazzy the latter adds a done-callback
-        # to the future on every call and never removes it (a leak at 1 kHz).
-        while rclpy.ok() and not node.finished.done():
-            executor.spin_once(timeout_sec=0.25)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        # Not the node's logger: its /rosout publisher died with the context.
-        rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
-    except (ValueError, ParameterException) as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'bad parameter: {e}')
-        status = 2
-    except RuntimeError:
-        # A signal that lands while the executor builds its wait set makes rclpy raise
-        # RCLError "context is not valid" (ros2/rclpy#398): still a clean, requested stop.
-        if rclpy.ok():
-            raise
-        rclpy.logging.get_logger(NODE_NAME).info('stopping: signal')
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return status
+    """Entry point of ``wethair_pose_player``; returns the exit status (0, or 2: bad parameter)."""
+    return run_node(PosePlayer, SingleThreadedExecutor, NODE_NAME, args,
+                    config_errors=(ValueError, ParameterException))
 
 
 if __name__ == '__main__':
