@@ -49,7 +49,6 @@ def test_shipped_yaml_loads_into_the_node(path):
                     continue
                 assert node.config[name] == value, name
         finally:
-            node.close()
             node.destroy_node()
     finally:
         rclpy.shutdown(context=context)

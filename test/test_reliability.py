@@ -569,7 +569,7 @@ def test_a_rerun_sink_that_fails_while_running_stops_only_rerun(context, tmp_pat
         err = capfd.readouterr().err
         assert err.count('Rerun logging is off') == 1 and 'No space left' in err
         assert not node.rerun.active
-        node.close()
+        node.rerun.close()
         ok, text = rrd_verifies(path)      # what was written before the failure is kept
         assert ok, text
     finally:
@@ -698,10 +698,10 @@ def test_yaml_misreads_of_allowed_strings_are_refused_with_a_hint_to_quote(tmp_p
 # --- signals ---------------------------------------------------------------------------------
 SIGNAL_DOMAIN = 84
 # (signal, moment): 'running' at a random moment of the run; 'compiling' inside the kernel
-# compilation (a fresh numba cache); 'starting' anywhere from the Rerun file's creation on;
-# 'twice' a second signal while the first one shuts the node down.
+# compilation (a fresh numba cache), before the node opens anything; 'starting' anywhere from
+# the Rerun file's creation on; 'twice' a second signal while the first one shuts the node down.
 SIGNAL_CASES = [('SIGINT', 'running'), ('SIGTERM', 'running'), ('SIGTERM', 'compiling'),
-                ('SIGINT', 'starting'), ('SIGINT', 'twice')]
+                ('SIGINT', 'compiling'), ('SIGINT', 'starting'), ('SIGINT', 'twice')]
 
 
 def wait_for(path, words, proc, timeout=120.0):
@@ -715,7 +715,10 @@ def wait_for(path, words, proc, timeout=120.0):
 
 
 def signal_run(directory, name, moment, delay):
-    """Start a node writing a Rerun file, signal it; ``(exit code, rrd verifies, text)``."""
+    """Start a node writing a Rerun file, signal it; ``(exit code, rrd as expected, text)``.
+
+    The recording verifies; during the compilation none is written (nor any ``.part``).
+    """
     rrd, log = directory / 'run.rrd', directory / 'node.log'
     params = {'groom.strands': 100, 'groom.particles_per_strand': 16, 'rerun.mode': 'file',
               'rerun.path': str(rrd), 'rerun.decimation': 1}
@@ -742,8 +745,11 @@ def signal_run(directory, name, moment, delay):
             proc.kill()
             proc.wait()
     out = log.read_text()
-    if moment == 'compiling' and 'simulating' in out:
-        return None, False, 'the signal came after the compilation:\n' + out
+    if moment == 'compiling':
+        if 'kernels ready' in out:
+            return None, False, 'the signal came after the compilation:\n' + out
+        written = sorted(p.name for p in directory.iterdir() if p.name.startswith('run.rrd'))
+        return code, not written, f'{name} during the compilation: wrote {written}\n{out}'
     ok, text = rrd_verifies(rrd)
     return code, ok, f'{name} after {delay:.2f} s ({moment}): {text}\n{out}'
 
@@ -764,24 +770,10 @@ def signal_results(tmp_path_factory):
 @pytest.mark.parametrize('name, moment', SIGNAL_CASES)
 def test_a_signal_at_any_moment_exits_0_with_a_rerun_file_that_verifies(signal_results, name,
                                                                         moment):
+    """Also inside numba's compiler, whose ctypes callbacks drop an exception raised there."""
     code, ok, text = signal_results[(name, moment)]
     assert code == 0, text
     assert ok, text
-
-
-def test_a_start_up_signal_that_a_ctypes_callback_swallowed_still_stops_the_node():
-    """numba's compiler calls ctypes callbacks; an exception raised in one is dropped."""
-    stopper, stopped = node_module._Stopper(), []
-
-    class Running:
-        def stop(self, why):
-            stopped.append(why)
-    with pytest.raises(KeyboardInterrupt):
-        stopper(signal.SIGTERM, None)          # the KeyboardInterrupt that gets lost
-    stopper.attach(Running())
-    assert stopped == ['SIGTERM during start-up']
-    stopper(signal.SIGINT, None)               # running: stops, raises nothing
-    assert stopped == ['SIGTERM during start-up', 'SIGINT']
 
 
 # --- load and soak ---------------------------------------------------------------------------

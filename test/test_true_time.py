@@ -5,13 +5,13 @@ advance together, by exactly what the test says), so "a machine that manages 3 s
 second" is the same scene stepped every 0.33 s: nothing here depends on this machine's speed.
 """
 
-import threading
 import time
 import types
 
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
+from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
@@ -160,12 +160,15 @@ def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
         step(dt, substeps)
     node.sim.step = slow_step
     node.diag_pub.publish = lambda msg: times.append(time.monotonic())
-    stopper = threading.Timer(3.0, node.stop, args=('test over',))
-    stopper.start()
+    executor = MultiThreadedExecutor(num_threads=node_module.EXECUTOR_THREADS, context=context)
+    executor.add_node(node)
+    deadline = time.monotonic() + 3.0
     try:
-        node_module._spin_until_stopped(node)
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.1)
     finally:
-        stopper.cancel()
-        node.destroy_node()
+        executor.remove_node(node)
+        node.destroy_node()      # after the step in flight
+        executor.shutdown()
     during = [t for t in times if long_step[0] < t < long_step[1]]
     assert len(during) >= 4, (len(during), times, long_step)    # 8 on time; none before

@@ -7,36 +7,35 @@ about (throttled). Nothing non-finite is ever published.
 """
 
 import collections
-import contextlib
+import functools
 import math
 import os
-import signal
 import sys
 import threading
 import time
 
+from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.executors import MultiThreadedExecutor
+import rclpy.logging
 from rclpy.node import Node
-from rclpy.signals import SignalHandlerOptions
-from rclpy.task import Future
 from rclpy.time import Time
 
 from wethair_ros import interface, parameters
 from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
                                   marker_count)
 from wethair_ros.rerun_log import RerunLogger
+from wethair_ros.ros_main import exit_on_signal, run_node
 from wethair_ros.ros_params import descriptor
-from wethair_ros.sim import placement as placing
+from wethair_ros.sim import placement as placing, simulator
 from wethair_ros.sim.groom import from_params as groom_from_params, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
-from wethair_ros.sim.simulator import HairSimulator, warm_up
+from wethair_ros.sim.simulator import HairSimulator
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
@@ -45,10 +44,29 @@ MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish p
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
 NODE_LEVEL = ('rate_hz', 'max_step', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.',
               'rerun.', 'render.markers_')
+# Executor threads: for the step, head poses, diagnostics, and the rest (wetness, parameters,
+# reset).
+EXECUTOR_THREADS = 4
 
 
 class ConfigError(ValueError):
     """A parameter value the node cannot start with."""
+
+
+def _quiet_at_shutdown(callback):
+    """``callback``, ending quietly when the context is shut down under it.
+
+    rclpy's signal handler shuts the context down from another thread: a step or diagnostics
+    callback still running then fails to publish, and rclpy would print that exception.
+    """
+    @functools.wraps(callback)
+    def run(node, *args):
+        try:
+            return callback(node, *args)
+        except (RuntimeError, InvalidHandle):   # RCLError: context invalid; node destroyed
+            if node.context.ok():
+                raise
+    return run
 
 
 class WetHairNode(Node):
@@ -77,25 +95,12 @@ class WetHairNode(Node):
         self._teleport_pending = False
         self._received = {'poses': 0, 'wetness': 0}
         self._max_pose_age = 0.0
-        self.finished = Future()
 
-        # The groom first: a bad file or placement stops the start before anything is written.
+        # The groom first: a bad file or placement stops the start before anything is opened.
         groom = self._build_groom()
-        # Then Rerun (written aside, it replaces rerun.path only once the node runs), before
-        # the kernels: a signal during their compilation (seconds, minutes on a cold cache)
-        # still leaves a recording that verifies.
-        self._open_rerun(groom)
-        try:
-            self._build_simulator(groom)
-        except BaseException as e:
-            with STOPPER.deferred():
-                self.rerun.close(discard=not isinstance(e, KeyboardInterrupt))
-            raise
-        self.rerun.commit()     # the node can run: the recording takes rerun.path now
+        self.sim = HairSimulator(self.config, groom=groom)
         # Compared with each new pose: a first pose far from the start teleports too.
         self._last_position = self.sim.head.position.copy()
-        if self.rerun.active:
-            self.rerun.log_head_shape(self.sim.head.semi_axes)
 
         self.points_pub = interface.POINTS.publisher(self)
         self.markers_pub = interface.MARKERS.publisher(self)
@@ -127,6 +132,9 @@ class WetHairNode(Node):
         self.total_step_ms = 0.0
         self.first_publish_time = None
         self.start_time = time.monotonic()
+        # The recording last: nothing after it can fail the start, so a start that fails
+        # leaves an earlier recording as it was, and destroy_node closes any that opened.
+        self.rerun = self._open_rerun(groom)
         counts = self.sim.state.strand_count
         per_strand = (f'x {counts[0]} particles' if counts.min() == counts.max() else
                       f'({counts.min()} to {counts.max()} particles, {counts.sum()} in all)')
@@ -188,43 +196,21 @@ class WetHairNode(Node):
                        'mm) from the head surface: check groom.file_fit, groom.file_scale, '
                        'groom.file_offset and groom.file_up_axis, and head.radius')
 
-    def _build_simulator(self, groom):
-        self.get_logger().info('compiling the numba kernels (seconds on the first run, then '
-                               'cached) ...')
-        t0 = time.monotonic()
-        self.sim = HairSimulator(self.config, groom=groom)
-        warm_up(self.config)
-        self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
-        self._build_messages(self.sim.output)           # and the message builders' kernels
-        self.sim.reset()
-        self.sim.steps, self.sim.sim_time = 0, 0.0
-        self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
-
-    def _build_messages(self, output):
-        """Build both messages once, unpublished: their numba kernels load (or compile) now."""
-        stamp = self.get_clock().now().to_msg()
-        build_point_cloud(output, stamp, self.config['frame_id'])
-        build_marker_array_serialized(output, stamp, self.config['frame_id'],
-                                      max_strands=self.config['markers.max_strands'])
-
     def _open_rerun(self, groom):
         c = self.config
-        with STOPPER.deferred():    # a signal here would leave a half-written file header
-            self._make_rerun_logger(c, groom)
-        if self.rerun.active:
-            self.get_logger().info(f"Rerun: {c['rerun.mode']} -> {self.rerun.target}")
-
-    def _make_rerun_logger(self, c, groom):
         head = c['head.radius'] * np.array([c['head.scale_x'], c['head.scale_y'], 1.0])
         # The view frames the groom and the head, at the start pose (the origin).
         bounds = (np.minimum(groom.rest_local.min(axis=0), -head),
                   np.maximum(groom.rest_local.max(axis=0), head))
-        self.rerun = RerunLogger(
+        rerun = RerunLogger(
             mode=c['rerun.mode'], path=c['rerun.path'], url=c['rerun.url'], bind=c['rerun.bind'],
             decimation=c['rerun.decimation'], max_strands=c['rerun.max_strands'],
             hair_radius=c['groom.hair_radius'], head_radius=c['head.radius'], bounds=bounds,
-            log_error=self.get_logger().error, aside=True,
-            max_render_strands=c['rerun.max_render_strands'])
+            log_error=self.get_logger().error, max_render_strands=c['rerun.max_render_strands'])
+        if rerun.active:
+            self.get_logger().info(f"Rerun: {c['rerun.mode']} -> {rerun.target}")
+            rerun.log_head_shape(self.sim.head.semi_axes)
+        return rerun
 
     def _start_step_timer(self):
         if self._step_timer is not None:
@@ -383,6 +369,7 @@ class WetHairNode(Node):
             self._diag_timer = self._create_diag_timer()
 
     # --- the step -----------------------------------------------------------------------------
+    @_quiet_at_shutdown
     def _tick(self):
         """One step: the real time since the last one, capped at ``max_step``."""
         with self._sim_lock:
@@ -507,6 +494,7 @@ class WetHairNode(Node):
         if self.first_publish_time is None:
             self.first_publish_time = time.monotonic()
 
+    @_quiet_at_shutdown
     def _publish_diagnostics(self):
         with self._lock:
             w, self._window = self._window, new_window()
@@ -561,12 +549,6 @@ class WetHairNode(Node):
         self.diag_pub.publish(msg)
 
     # --- shutdown -----------------------------------------------------------------------------
-    def stop(self, why):
-        """Make ``main`` return (exit 0)."""
-        if not self.finished.done():
-            self.get_logger().info(f'stopping: {why}')
-            self.finished.set_result(why)
-
     def summary(self):
         """One line about the run, for the console at shutdown."""
         steps = self.sim.steps
@@ -576,9 +558,13 @@ class WetHairNode(Node):
                 f'({out.refined_count} refined), {sum(self.rejected.values())} inputs rejected, '
                 f'{self.sim.strand_resets} strand resets')
 
-    def close(self):
-        """Flush the Rerun sink (safe to call twice)."""
-        self.rerun.close()
+    def destroy_node(self):
+        """Close the Rerun recording once the step in flight is done, then the node."""
+        with self._sim_lock:
+            self.rerun.close()
+        super().destroy_node()
+        # Not the node's logger: its /rosout publisher may have gone with the context.
+        rclpy.logging.get_logger(NODE_NAME).info(self.summary())
 
 
 def new_window():
@@ -609,127 +595,31 @@ def _fmt(value):
     return str(value)
 
 
-class _Stopper:
-    """SIGINT/SIGTERM handler of ``main``: stops the running node, or aborts its start-up.
+def warm_up():
+    """Compile (or load from numba's cache) every kernel the node runs, before it opens anything.
 
-    While the node runs, a signal completes ``node.finished``, so the spin ends between
-    callbacks (no callback runs into a shut-down context) and the Rerun file is closed. Before
-    that (parameters, kernel compilation) it raises ``KeyboardInterrupt``, except inside
-    ``deferred()``, which raises it on leaving. During shutdown signals are ignored: the
-    recording is being finished.
+    Seconds from the cache, minutes on a cold one: the simulator's, then the messages'.
     """
-
-    def __init__(self):
-        self.node = None
-        self.shutting_down = False
-        self._deferring = False
-        self._pending = None
-
-    def __call__(self, signum, frame):
-        name = signal.Signals(signum).name
-        if self.shutting_down:
-            return
-        if self.node is not None:
-            self.node.stop(name)
-            return
-        self._pending = name
-        if not self._deferring:
-            self._signal_again(signum)
-            raise KeyboardInterrupt(name)
-
-    def _signal_again(self, signum, delay=0.5):
-        """Repeat the signal soon if the start-up goes on.
-
-        An exception raised inside a ctypes callback (numba's compiler calls some) is printed
-        and dropped, so this ``KeyboardInterrupt`` may be lost; the next one lands elsewhere.
-        """
-        def again():
-            if self.node is None and not self.shutting_down:
-                os.kill(os.getpid(), signum)
-        timer = threading.Timer(delay, again)
-        timer.daemon = True
-        timer.start()
-
-    def attach(self, node):
-        """From now on signals stop ``node``; one that arrived during start-up does now."""
-        self.node = node
-        if self._pending is not None:
-            node.stop(f'{self._pending} during start-up')
-
-    @contextlib.contextmanager
-    def deferred(self):
-        """Hold back a start-up abort until the block is done."""
-        self._deferring, self._pending = True, None
-        try:
-            yield
-        finally:
-            self._deferring = False
-        if self._pending is not None:
-            raise KeyboardInterrupt(self._pending)
-
-
-STOPPER = _Stopper()
-
-
-def _spin_until_stopped(node):
-    """Run the node's callbacks until ``node.finished`` is done (by ``node.stop``).
-
-    Not ``rclpy.spin_until_future_complete``: in Jazzy each of its iterations adds a
-    done-callback to the future that is never removed, one per callback run. Under 1 kHz poses
-    that leaked ~100 kB/s (found by scripts/soak.py: +15 % resident memory in 5 minutes).
-    """
-    # Threads for the step, head poses, diagnostics, and the rest (wetness, parameters, reset).
-    executor = MultiThreadedExecutor(num_threads=4, context=node.context)
-    executor.add_node(node)
-    try:
-        while not node.finished.done() and rclpy.ok(context=node.context):
-            executor.spin_once(timeout_sec=0.1)
-    finally:
-        # rclpy 7.1's MultiThreadedExecutor.shutdown does not wait for the callbacks in flight
-        # (a step, a pose), and destroys the guard condition they trigger when they end: wait
-        # for its thread pool first, so they end before that and before the node closes.
-        pool = getattr(executor, '_executor', None)
-        if pool is not None:
-            pool.shutdown(wait=True)
-        executor.shutdown()
+    log = rclpy.logging.get_logger(NODE_NAME)
+    log.info('compiling the numba kernels (seconds on the first run, then cached) ...')
+    t0 = time.monotonic()
+    output = simulator.warm_up().output
+    build_point_cloud(output, TimeMsg(), NODE_NAME)
+    build_marker_array_serialized(output, TimeMsg(), NODE_NAME, max_strands=1)
+    log.info(f'kernels ready in {time.monotonic() - t0:.1f} s')
 
 
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
-    # Our own SIGINT/SIGTERM handlers (STOPPER), installed before anything else, so that a
-    # signal at any moment from here on ends in exit 0 with a Rerun file that verifies.
-    STOPPER.node, STOPPER.shutting_down, STOPPER._pending = None, False, None
     # OpenMP workers that spin while they wait for work take the cores that the rest of the
     # robot (and this node's other thread) needs: on a busy 2-core machine spinning cut the
     # step rate from 60 to 10-20 steps/s. Read when numba starts its thread pool (the first
     # kernel call); a value set by the user wins.
     os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
-    for signum in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(signum, STOPPER)
-    node = None
-    status = 0
-    try:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = WetHairNode()
-        STOPPER.attach(node)
-        _spin_until_stopped(node)
-    except KeyboardInterrupt as e:
-        rclpy.logging.get_logger(NODE_NAME).info(f'stopping during start-up: {e or "SIGINT"}')
-    except ExternalShutdownException:
-        pass
-    except ConfigError as e:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f'cannot start: {e}')
-        status = 2
-    finally:
-        STOPPER.shutting_down = True
-        if node is not None:
-            node.close()
-            rclpy.logging.get_logger(NODE_NAME).info(node.summary())
-            node.destroy_node()
-        rclpy.try_shutdown()
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    return status
+    exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
+    warm_up()
+    return run_node(WetHairNode, lambda: MultiThreadedExecutor(num_threads=EXECUTOR_THREADS),
+                    NODE_NAME, args, config_errors=ConfigError)
 
 
 if __name__ == '__main__':
