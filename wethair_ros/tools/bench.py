@@ -1009,9 +1009,6 @@ def main(argv=None):
     """Entry point; prints the report (JSON or Markdown) and returns the exit status 0."""
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parse_args(argv)
-    # As the node does: OpenMP workers that spin between kernels take the cores the rest
-    # needs. Read when numba starts its thread pool; a value set by the user wins.
-    os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
     report = run(args, ' '.join(['python -m wethair_ros.tools.bench'] + argv))
     for t in report['targets']:
         _log(f"{t['result']}: {t['target']} (measured {_fmt(t['value'])})")
