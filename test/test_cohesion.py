@@ -270,15 +270,15 @@ def shrink_contact_list(owner, per_chunk):
     cl.second = np.zeros(per_chunk * CHUNKS, dtype=np.int32)
 
 
-def test_separation_contact_list_overflow_falls_back_to_the_grid():
-    """With a list too small for the contacts, the iterations rebuild a grid each: same result."""
+def test_separation_contact_list_grows_to_fit_and_gives_the_same_result():
     st = overlapping_strands(23)
-    listed, overflowing = StrandSeparation(st), StrandSeparation(st)
-    shrink_contact_list(overflowing, 1)
+    roomy, tight = StrandSeparation(st), StrandSeparation(st)
+    shrink_contact_list(tight, 1)
     p, q = st.x.copy(), st.x.copy()
-    assert listed.run(p, st, iterations=5) == overflowing.run(q, st, iterations=5)
-    assert listed.list_builds >= 1 and overflowing.list_builds == 0
-    np.testing.assert_allclose(p, q, rtol=0.0, atol=1e-12 * R)
+    assert roomy.run(p, st, iterations=5) == tight.run(q, st, iterations=5)
+    assert tight.contacts_list.first.size > CHUNKS            # it grew
+    assert tight.contacts_list.found.min() >= 0
+    np.testing.assert_array_equal(p, q)
 
 
 def test_separation_rebuilds_its_contact_list_after_large_moves():
@@ -323,18 +323,18 @@ def test_exchange_matches_brute_force():
     assert np.abs(st.saturation - s0).max() > 1e-3           # something did flow
 
 
-def test_exchange_contact_list_overflow_gives_the_same_water():
+def test_exchange_contact_list_grows_to_fit_and_gives_the_same_water():
     st, rng = random_cloud(33, n_strands=60, spread=0.02)
     s0 = st.saturation.copy()
-    listed, overflowing = WaterExchange(st), WaterExchange(st)
-    shrink_contact_list(overflowing, 1)
-    listed.run(st, 1 / 60, 2.0)
-    s_listed = st.saturation.copy()
+    roomy, tight = WaterExchange(st), WaterExchange(st)
+    shrink_contact_list(tight, 1)
+    roomy.run(st, 1 / 60, 2.0)
+    s_roomy = st.saturation.copy()
     st.saturation[:] = s0
-    overflowing.run(st, 1 / 60, 2.0)
-    assert overflowing.contacts_list.found.min() < 0          # the fallback was taken
-    np.testing.assert_allclose(st.saturation, s_listed, rtol=0.0, atol=1e-12)
-    assert np.abs(s_listed - s0).max() > 1e-3
+    tight.run(st, 1 / 60, 2.0)
+    assert tight.contacts_list.first.size > CHUNKS            # it grew
+    np.testing.assert_array_equal(st.saturation, s_roomy)
+    assert np.abs(s_roomy - s0).max() > 1e-3
 
 
 def test_exchange_rate_does_not_depend_on_dt():

@@ -14,79 +14,17 @@ One grid traversal lists the touching pairs; counts and fluxes then go over the 
 import math
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
-from .neighbours import ContactList, SpatialHash, chunk_range, gather_sorted, point_runs
-from .separation import POINT_CELL
+from .neighbours import ContactList
 
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
-
-
-@njit(cache=True, parallel=True)
-def contact_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
-                   hi_runs, reach, s_strand, s_radius, contact, counts):
-    """``counts[k]`` (sorted order): particles of other strands closer than ``contact * R``."""
-    chunks = lo_runs.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        lo = lo_runs[c]
-        hi = hi_runs[c]
-        for k in range(k0, k1):
-            runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start, mask,
-                              lo, hi)
-            found = 0
-            for t in range(runs):
-                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-                    dx = sx[k] - sx[kk]
-                    dy = sy[k] - sy[kk]
-                    dz = sz[k] - sz[kk]
-                    touch = contact * (s_radius[k] + s_radius[kk])
-                    if (s_strand[kk] != s_strand[k]
-                            and dx * dx + dy * dy + dz * dz < touch * touch):
-                        found += 1
-            counts[k] = found
-
-
-@njit(cache=True, parallel=True)
-def exchange_flux(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
-                  hi_runs, reach, s_strand, s_radius, s_sat, s_cap, counts, contact, k_rate,
-                  water_in):
-    """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over touching particles of other strands.
-
-    In kg; the pair terms of i and j are exact negatives of each other.
-    """
-    chunks = lo_runs.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        lo = lo_runs[c]
-        hi = hi_runs[c]
-        for k in range(k0, k1):
-            q = 0.0
-            if counts[k] > 0:
-                runs = point_runs(sx[k], sy[k], sz[k], reach, inv_cell, inv_slab, cell_start,
-                                  mask, lo, hi)
-                for t in range(runs):
-                    for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-                        if s_strand[kk] == s_strand[k]:
-                            continue
-                        dx = sx[k] - sx[kk]
-                        dy = sy[k] - sy[kk]
-                        dz = sz[k] - sz[kk]
-                        touch = contact * (s_radius[k] + s_radius[kk])
-                        if not dx * dx + dy * dy + dz * dz < touch * touch:
-                            continue
-                        cap_sum = s_cap[k] + s_cap[kk]
-                        if cap_sum <= 0.0:
-                            continue
-                        k_pair = min(k_rate, 1.0 / max(counts[k], counts[kk]))
-                        q += k_pair * (s_cap[k] * s_cap[kk] / cap_sum) * (s_sat[kk] - s_sat[k])
-            water_in[entries[k]] = q
 
 
 @njit(cache=True)
 def exchange_from_pairs(entries, first, second, found, saturation, water_capacity, n, k_rate,
                         counts, water_in):
-    """``exchange_flux`` over a contact list of touching pairs (see ``ContactList``).
+    """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over the touching pairs of a ``ContactList``.
 
     Counts the contacts of every particle, then adds each pair's ``q = k_ij c_ij (S_j - S_i)``
     to i and subtracts it from j: exactly what one gains the other loses. The list holds sorted
@@ -135,11 +73,6 @@ class WaterExchange:
         self.contact = float(contact)
         self.reach = 2.0 * self.contact * float(state.radius.max())
         self.contacts_list = ContactList(n, self.reach)
-        self.grid = SpatialHash(n, POINT_CELL * self.reach)
-        self.s_strand = np.zeros(n, dtype=np.int32)
-        self.s_radius = np.zeros(n)
-        self.s_sat = np.zeros(n)
-        self.s_cap = np.zeros(n)
         self.counts = np.zeros(n, dtype=np.int64)
         self.water_in = np.zeros(n)
 
@@ -156,21 +89,7 @@ class WaterExchange:
         cap = state.mass_dry if water_capacity is None else water_capacity
         k_rate = 1.0 - math.exp(-rate * dt)
         cl = self.contacts_list
-        if cl.build(state.x, state, self.contact, 0.0):
-            if exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found,
-                                   state.saturation, cap, n, k_rate, self.counts,
-                                   self.water_in) > 0:
-                _apply_water(state.saturation, cap, self.water_in, n)
-            return
-        g = self.grid               # too many contacts for the list: two passes on a grid
-        g.build(state.x, n)
-        gather_sorted(g.entries, n, state.strand, self.s_strand)
-        gather_sorted(g.entries, n, state.radius, self.s_radius)
-        gather_sorted(g.entries, n, state.saturation, self.s_sat)
-        gather_sorted(g.entries, n, cap, self.s_cap)
-        args = (n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab, g.mask,
-                g.lo, g.hi, self.reach, self.s_strand, self.s_radius)
-        contact_counts(*args, self.contact, self.counts)
-        exchange_flux(*args, self.s_sat, self.s_cap, self.counts, self.contact, k_rate,
-                      self.water_in)
-        _apply_water(state.saturation, cap, self.water_in, n)
+        if cl.build(state.x, state, self.contact, 0.0) > 0:
+            exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found, state.saturation,
+                                cap, n, k_rate, self.counts, self.water_in)
+            _apply_water(state.saturation, cap, self.water_in, n)

@@ -386,8 +386,8 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
     The grid's cell size bounds that distance for all pairs. Chunk ``c`` of the sorted order
     writes its pairs, as positions ``k < kk`` in the grid's sorted order (particle ids are
     ``entries[k]``), to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size //
-    chunks``; ``found[c]`` is their number, or -1 if they did not fit (the list is then
-    unusable, see ``pairs_fit``).
+    chunks``; ``found[c]`` is their number, or minus it when they did not fit (``ContactList``
+    then grows and lists again).
     """
     chunks = lo_runs.shape[0]
     per = first.size // chunks
@@ -417,12 +417,7 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
                             first[base + m] = k
                             second[base + m] = kk
                         m += 1
-        found[c] = m if m <= per else -1
-
-
-def pairs_fit(found):
-    """Whether every chunk's pairs fitted into the list."""
-    return int(found.min()) >= 0
+        found[c] = m if m <= per else -m
 
 
 class ContactList:
@@ -430,9 +425,9 @@ class ContactList:
 
     The pairs are positions in the grid's sorted order (``grid.entries`` maps them to particle
     ids; ``grid.sx, sy, sz`` hold the coordinates in that order), so that passes over the list
-    read memory almost in sequence. Fixed capacity (``PAIRS_PER_PARTICLE`` per particle);
-    ``build`` returns False when the pairs do not fit, and the caller then falls back to a pass
-    without the list.
+    read memory almost in sequence. It starts with room for ``PAIRS_PER_PARTICLE`` pairs a
+    particle and grows when a chunk's pairs do not fit (the step allocates only while the hair
+    gathers into denser clumps than ever before).
     """
 
     def __init__(self, n, reach):
@@ -446,13 +441,19 @@ class ContactList:
         self.s_radius = np.zeros(n)
 
     def build(self, x, state, factor, skin):
-        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); False if they overflow."""
+        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); returns their number."""
         n = state.n
         g = self.grid
         g.build(x, n)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
-        close_pairs(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
-                    g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, factor, skin,
-                    self.first, self.second, self.found)
-        return pairs_fit(self.found)
+        while True:
+            close_pairs(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell, g.inv_slab,
+                        g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, factor, skin,
+                        self.first, self.second, self.found)
+            most = -int(self.found.min())
+            if most <= 0:
+                return int(self.found.sum())
+            per = most + most // 4               # a quarter more than the fullest chunk
+            self.first = np.zeros(per * CHUNKS, dtype=np.int32)
+            self.second = np.zeros(per * CHUNKS, dtype=np.int32)

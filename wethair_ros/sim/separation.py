@@ -16,75 +16,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import (CHUNKS, ContactList, SLICES, SpatialHash, chunk_range, gather_sorted,
-                         point_runs)
+from .neighbours import CHUNKS, ContactList, SLICES, chunk_range, gather_sorted
 
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
-POINT_CELL = 4.0          # contact grids: cell = 4 x query radius, ~2.25 columns per query
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
-
-
-@njit(cache=True, parallel=True)
-def separation_step(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, mask, lo_runs,
-                    hi_runs, reach, s_strand, s_radius, s_w, delta, contacts):
-    """One Jacobi iteration of the minimum distance: corrections ``delta`` (N, 3).
-
-    ``delta[i]`` is the mean over the other-strand particles j closer than ``R_ij`` (<=
-    ``reach``) of ``w_i / (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r``; ``contacts[i]``
-    counts those deeper than ``SLOP * R_ij`` (round-off aside).
-    """
-    chunks = lo_runs.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        lo = lo_runs[c]
-        hi = hi_runs[c]
-        for k in range(k0, k1):
-            xi = sx[k]
-            yi = sy[k]
-            zi = sz[k]
-            runs = point_runs(xi, yi, zi, reach, inv_cell, inv_slab, cell_start, mask, lo, hi)
-            i = entries[k]
-            si = s_strand[k]
-            ddx = 0.0
-            ddy = 0.0
-            ddz = 0.0
-            count = 0
-            deep = 0
-            for t in range(runs):
-                for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
-                    if s_strand[kk] == si:
-                        continue
-                    dx = xi - sx[kk]
-                    dy = yi - sy[kk]
-                    dz = zi - sz[kk]
-                    r2 = dx * dx + dy * dy + dz * dz
-                    big_r = s_radius[k] + s_radius[kk]
-                    if not r2 < big_r * big_r:
-                        continue
-                    w_sum = s_w[k] + s_w[kk]
-                    if w_sum == 0.0:
-                        continue                      # two roots: nothing can move
-                    r = math.sqrt(r2)
-                    if r > 1e-9 * big_r:
-                        scale = s_w[k] / w_sum * (big_r - r) / r
-                    else:                             # coincident: split along x by index
-                        dx = 1.0 if i < entries[kk] else -1.0
-                        dy = 0.0
-                        dz = 0.0
-                        scale = s_w[k] / w_sum * big_r
-                    ddx += scale * dx
-                    ddy += scale * dy
-                    ddz += scale * dz
-                    count += 1
-                    deep += r2 < (1.0 - SLOP) * (1.0 - SLOP) * big_r * big_r
-            if count > 0:
-                ddx /= count
-                ddy /= count
-                ddz /= count
-            delta[i, 0] = ddx
-            delta[i, 1] = ddy
-            delta[i, 2] = ddz
-            contacts[i] = deep
 
 
 @njit(cache=True)
@@ -125,8 +60,8 @@ def separation_from_pairs(rows, entries, first, second, found, n, sums):
     c + slices, ...`` of the list) sums into ``sums[c]`` (N, 5) the pair corrections ``w_i /
     (w_i + w_j) * (R_ij - r) * (p_i - p_j) / r`` of the listed pairs closer than ``R_ij``
     (``DX, DY, DZ``), their number (``COUNT``) and the number deeper than ``SLOP * R_ij``
-    (``DEEP``). The same terms as ``separation_step``, each pair evaluated once for both of
-    its particles.
+    (``DEEP``), each pair evaluated once for both of its particles. A particle moves by the
+    mean of its corrections (``_apply_mean``): Jacobi with averaging.
     """
     slices = sums.shape[0]
     chunks = found.size
@@ -235,8 +170,7 @@ class StrandSeparation:
     stays exact while no particle has moved more than half the skin since it was made (a pair
     left out was at least ``R + skin`` apart); after a larger move it is rebuilt. The skin is
     wide enough that on a shaking wet scalp one list serves a whole ``run`` (a rebuild costs
-    some ten iterations). If the pairs overflow the list, the iterations rebuild a grid each
-    instead (``separation_step``).
+    some ten iterations).
     """
 
     def __init__(self, state, iterations=4):
@@ -245,16 +179,11 @@ class StrandSeparation:
         self.reach = 2.0 * float(state.radius.max())     # the largest R
         self.skin = SKIN * self.reach
         self.contacts_list = ContactList(n, self.reach + self.skin)
-        self.grid = SpatialHash(n, POINT_CELL * self.reach)
-        self.s_strand = np.zeros(n, dtype=np.int32)
-        self.s_radius = np.zeros(n)
         self.s_w = np.zeros(n)
-        self.delta = np.zeros((n, 3))
         self.rows = np.zeros((n, 8))      # sorted working copy (see X .. W; 8 for alignment)
         self.sums = np.zeros((SLICES, n, 5))   # per-slice sums of an iteration (DX .. DEEP)
         self.chunk_deep = np.zeros(CHUNKS, dtype=np.int64)
         self.chunk_drift2 = np.zeros(CHUNKS)
-        self.contacts = np.zeros(n, dtype=np.int32)
         self.listed = np.zeros((n, 3))    # sorted positions when the list was made
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
@@ -274,8 +203,7 @@ class StrandSeparation:
             if not listed:
                 if it > 0:
                     _scatter_rows(self.rows, g.entries, n, p)
-                if not cl.build(p, state, 1.0, self.skin):
-                    return self._run_on_grid(p, state, iterations - it)
+                cl.build(p, state, 1.0, self.skin)
                 gather_sorted(g.entries, n, state.inv_mass, self.s_w)
                 _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
                 self.list_builds += 1
@@ -290,23 +218,4 @@ class StrandSeparation:
             listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
         if iterations > 0:
             _scatter_rows(self.rows, g.entries, n, p)
-        return moved
-
-    def _run_on_grid(self, p, state, iterations):
-        """The iterations without a list: a grid on ``p`` each (pairs overflowed the list)."""
-        n = state.n
-        g = self.grid
-        moved = 0
-        for _ in range(iterations):
-            g.build(p, n)
-            gather_sorted(g.entries, n, state.strand, self.s_strand)
-            gather_sorted(g.entries, n, state.radius, self.s_radius)
-            gather_sorted(g.entries, n, state.inv_mass, self.s_w)
-            separation_step(n, g.cell_start, g.entries, g.sx, g.sy, g.sz, g.inv_cell,
-                            g.inv_slab, g.mask, g.lo, g.hi, self.reach, self.s_strand,
-                            self.s_radius, self.s_w, self.delta, self.contacts)
-            moved = int(np.count_nonzero(self.contacts[:n]))
-            if moved == 0:
-                break
-            _apply_delta(p, self.delta, n)
         return moved
