@@ -295,6 +295,36 @@ def test_numba_marker_bytes_equal_numpy_path(case, variant):
                                                                         **case)), padding)
 
 
+def with_floats(output, dtype):
+    """A copy of ``output`` with its positions and saturation of ``dtype``."""
+    fields = {name: getattr(output, name).copy() for name in output.__dataclass_fields__}
+    fields['positions'] = fields['positions'].astype(dtype)
+    fields['saturation'] = fields['saturation'].astype(dtype)
+    return HairOutput(**fields)
+
+
+@pytest.mark.parametrize('case', CASES[:3])
+@pytest.mark.parametrize('non_finite', [False, True])
+def test_float32_strands_make_the_markers_of_their_float64_values(case, non_finite):
+    """Render strands are float32: the same bytes as the same values in float64, by the
+    reference and the NumPy path too, saturations at the palette's rounding points included."""
+    out = make_output(n_strands=23)
+    out.saturation[:] = (np.arange(out.count) % 256 + 0.5) / 255.0     # level boundaries
+    if non_finite:
+        out = with_non_finite(out)
+    narrow = with_floats(out, np.float32)
+    wide = with_floats(narrow, np.float64)             # the float32 values, exactly
+    assert np.shares_memory(M._float_array(narrow.positions), narrow.positions)   # no copy
+    args = (case['head'], case['max_strands'], case['previous_count'],
+            case['strands_per_marker'], M.LINE_WIDTH)
+    padding = []
+    fast = M._marker_array_cdr(narrow, STAMP, 'map', *args, padding)
+    assert fast == M._marker_array_cdr(wide, STAMP, 'map', *args)
+    assert fast == M._marker_array_cdr_numpy(narrow, STAMP, 'map', *args)
+    masked_equal(fast, serialize_message(M.build_marker_array_reference(narrow, STAMP, 'map',
+                                                                        **case)), padding)
+
+
 def test_reused_stream_buffer_leaves_nothing_stale():
     big = make_output(n_strands=200, guides=16, seed=5)
     small = with_non_finite(make_output(n_strands=9, seed=6))

@@ -17,6 +17,10 @@ from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
 
 DT = 1.0 / 60.0
+# The build is float32: a point within a few roundings of coordinates of ~0.3 m (an ulp is
+# 3e-8 m) of the float64 reference. Half a micrometre, a hundredth of a hair's width.
+POSITION_ATOL = 5e-7
+SATURATION_ATOL = 1e-6
 SCENE = {'groom.strands': 60, 'groom.particles_per_strand': 12, 'render.strands_per_guide': 6}
 
 
@@ -68,6 +72,10 @@ def test_layout_counts_and_lengths():
     np.testing.assert_array_equal(out.curve_offset[1:], np.cumsum(out.curve_count)[:-1])
     assert out.count == out.curve_count.sum() == out.positions.shape[0]
     np.testing.assert_array_equal(out.curve_index, np.arange(out.count))
+    # float32, what the consumers draw; rows of x, y, z
+    assert out.positions.dtype == out.saturation.dtype == np.float32
+    assert out.positions.shape == (out.count, 3) and out.saturation.shape == (out.count,)
+    assert out.positions.flags.c_contiguous
 
 
 def test_roots_on_the_scalp_around_their_guide_and_following_the_head():
@@ -87,7 +95,8 @@ def test_roots_on_the_scalp_around_their_guide_and_following_the_head():
     for _ in range(3):
         shake(sim, 10)
         np.testing.assert_allclose(out.positions[out.curve_offset],
-                                   sim.head.to_world(render.root_local), atol=1e-12)
+                                   sim.head.to_world(render.root_local), rtol=0,
+                                   atol=POSITION_ATOL)
     assert sim.head.quaternion[3] < 0.9999                         # the head really turned
 
 
@@ -98,8 +107,8 @@ def test_kernel_equals_the_numpy_reference_on_a_moving_wet_head():
     ref_pos, ref_sat = build_render_strands_reference(
         render, st.x, st.saturation, st.strand_offset, st.strand_count, sim.head.matrix(),
         sim.head.position, sim._collision_axes, True, sim.params['render.gather'])
-    np.testing.assert_allclose(render.output.positions, ref_pos, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(render.output.saturation, ref_sat, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(render.output.positions, ref_pos, rtol=0, atol=POSITION_ATOL)
+    np.testing.assert_allclose(render.output.saturation, ref_sat, rtol=0, atol=SATURATION_ATOL)
     assert ref_sat.max() > 0.5
 
 
@@ -120,8 +129,36 @@ def test_kernel_equals_the_numpy_reference_with_guides_of_unequal_lengths():
         out = render.build(x, saturation, offsets, counts, rot, trans, axes, collide, 0.85)
         ref_pos, ref_sat = build_render_strands_reference(
             render, x, saturation, offsets, counts, rot, trans, axes, collide, 0.85)
-        np.testing.assert_allclose(out.positions, ref_pos, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(out.saturation, ref_sat, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out.positions, ref_pos, rtol=0, atol=POSITION_ATOL)
+        np.testing.assert_allclose(out.saturation, ref_sat, rtol=0, atol=SATURATION_ATOL)
+
+
+@pytest.mark.parametrize('n_guides, per_guide', [(1, 1), (1, 3), (2, 5), (80, 1), (80, 9)])
+def test_kernel_equals_the_numpy_reference_for_any_number_of_strands(n_guides, per_guide):
+    """Fewer render strands than the build's chunks, about one a chunk, and many."""
+    g = grooms.two_strands(particles=9) if n_guides <= 2 else grooms.scalp_cap(80, 16, 0.25, 0.1)
+    particles = g.strand_offset[n_guides - 1] + g.strand_count[n_guides - 1]
+    offsets, counts = g.strand_offset[:n_guides], g.strand_count[:n_guides]
+    render = RenderStrands(g.rest_local[:particles], offsets, counts, per_guide, seed=3)
+    assert render.n_strands == n_guides * per_guide
+    rng = np.random.default_rng(n_guides + per_guide)
+    rot = quat_to_matrix(quat_from_axis_angle(np.array([1.0, 0.2, 0.4]), 0.5))
+    trans = np.array([0.02, 0.01, -0.03])
+    x = g.rest_local[:particles] @ rot.T + trans + 0.01 * rng.standard_normal((particles, 3))
+    saturation = rng.uniform(size=particles)
+    axes = np.full(3, 0.101)
+    # The buffers with guard points after them: a strand's points past its end may land on
+    # the next strand's, never past the last strand.
+    out, guard = render.output, render.points
+    positions = np.full((out.count + guard, 3), 7.0, dtype=np.float32)
+    saturation_out = np.full(out.count + guard, 7.0, dtype=np.float32)
+    out.positions, out.saturation = positions[:out.count], saturation_out[:out.count]
+    out = render.build(x, saturation, offsets, counts, rot, trans, axes, True, 0.85)
+    ref_pos, ref_sat = build_render_strands_reference(
+        render, x, saturation, offsets, counts, rot, trans, axes, True, 0.85)
+    np.testing.assert_allclose(out.positions, ref_pos, rtol=0, atol=POSITION_ATOL)
+    np.testing.assert_allclose(out.saturation, ref_sat, rtol=0, atol=SATURATION_ATOL)
+    assert np.all(positions[out.count:] == 7.0) and np.all(saturation_out[out.count:] == 7.0)
 
 
 def test_render_strands_follow_their_guides():
@@ -137,7 +174,7 @@ def test_render_strands_follow_their_guides():
         reach = np.linalg.norm(g - pts[None], axis=2).min(axis=0)
         bound = (np.linalg.norm(g - g.mean(axis=0), axis=2).max(axis=0)
                  + np.linalg.norm(render.offset[r]) + np.linalg.norm(render.jitter[r]))
-        assert np.all(reach <= bound + 1e-9)
+        assert np.all(reach <= bound + POSITION_ATOL)
 
 
 def test_dry_spread_between_guides_soaked_gathered_tips_tighter_than_roots():
@@ -180,7 +217,7 @@ def test_no_render_point_inside_the_head():
         shake(sim, 15, amplitude=1.2)
         local = (sim.render_output.positions - sim.head.position) @ sim.head.matrix()
         level = np.linalg.norm(local / sim._collision_axes, axis=1)
-        assert level.min() >= 1.0 - 1e-9
+        assert level.min() >= 1.0 - 1e-6        # on it, to float32 roundings
 
 
 def test_deterministic_for_a_seed_and_a_thread_count():

@@ -106,8 +106,11 @@ PACKED_RGB = (_RGB8[:, 0] << 16) | (_RGB8[:, 1] << 8) | _RGB8[:, 2]   # (256,) 0
 
 
 def saturation_level(saturation):
-    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; non-finite -> 0, dry)."""
-    level = np.fmax(saturation, 0.0)          # fmax, unlike clip, maps NaN to 0
+    """Palette index 0 .. 255 of each saturation (clipped to [0, 1]; non-finite -> 0, dry).
+
+    In float64 whatever the input (float32 render strands too), as :func:`_level`.
+    """
+    level = np.fmax(saturation, 0.0, dtype=np.float64)   # fmax, unlike clip, maps NaN to 0
     level[level == np.inf] = 0.0              # +inf too is dry, as in _reference_colour
     np.fmin(level, 1.0, out=level)
     level *= PALETTE_LEVELS - 1.0
@@ -117,7 +120,7 @@ def saturation_level(saturation):
 
 @njit(cache=True)
 def _level(saturation):
-    """:func:`saturation_level` of one float64 (the same operations, so the same result)."""
+    """:func:`saturation_level` of one saturation (in float64, so the same result)."""
     level = saturation if saturation > 0.0 else 0.0      # NaN -> 0, like fmax
     if level > 1.0:
         level = 0.0 if level == math.inf else 1.0
@@ -601,6 +604,7 @@ def _fill_line_vertices(positions, n_points, saturation, palette, curve_index, c
     and coloured once. Returns ``_FILLED``, or stops and returns ``_OUT_OF_RANGE`` at a curve
     or an index out of range (never reading there) or, with ``expect_finite``,
     ``_NOT_FINITE`` at a segment with a non-finite end (else such segments are skipped).
+    ``positions`` and ``saturation`` are float64, or float32 (render strands; widened exactly).
 
     Serial on purpose: a ``prange`` over the markers was 20 % faster on an idle 2-core
     machine, but several times slower whenever the other core was busy.
@@ -650,9 +654,19 @@ def _fill_line_vertices(positions, n_points, saturation, palette, curve_index, c
     return _FILLED
 
 
+def _narrow_or_wide(values, narrow, wide):
+    """``values`` as ``narrow`` when they already are of that type, else as ``wide``."""
+    return _as(narrow if np.asarray(values).dtype == np.dtype(narrow) else wide, values)
+
+
 def _index_array(values):
     """Indices as int32 when they are int32 (the simulator's), else as int64."""
-    return _as('<i4' if np.asarray(values).dtype == np.int32 else '<i8', values)
+    return _narrow_or_wide(values, '<i4', '<i8')
+
+
+def _float_array(values):
+    """Floats as float32 when they are float32 (render strands: no copy), else as float64."""
+    return _narrow_or_wide(values, '<f4', '<f8')
 
 
 def _python_bytes_api():
@@ -707,8 +721,8 @@ def _marker_array_cdr(output, stamp, frame_id, head, max_strands, previous_count
     ``padding`` (a list or None) collects the (offset, length) of every padding run. Equal
     to :func:`_marker_array_cdr_numpy`.
     """
-    positions = _as('<f8', output.positions).reshape(-1, 3)
-    saturation = _as('<f8', output.saturation)
+    positions = _float_array(output.positions).reshape(-1, 3)
+    saturation = _float_array(output.saturation)
     curve_index = _index_array(output.curve_index)
     curve_offset = _index_array(output.curve_offset)
     curve_count = _index_array(output.curve_count)

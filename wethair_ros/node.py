@@ -203,17 +203,21 @@ class WetHairNode(Node):
         self.sim = HairSimulator(self.config, groom=groom)
         compile_kernels(self.config)
         self.sim.step(1.0 / self.config['rate_hz'])    # and the real groom's first step
-        self._build_messages(self.sim.output)           # and the message builders' kernels
+        # and the message builders' kernels, the render strands' float32 ones too
+        self._build_messages(self.sim.output, self.sim.render_output)
         self.sim.reset()
         self.sim.steps, self.sim.sim_time = 0, 0.0
         self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
 
-    def _build_messages(self, output):
-        """Build both messages once, unpublished: their numba kernels load (or compile) now."""
+    def _build_messages(self, output, render=None):
+        """Build the messages once, unpublished: their numba kernels load (or compile) now."""
         stamp = self.get_clock().now().to_msg()
         build_point_cloud(output, stamp, self.config['frame_id'])
         build_marker_array_serialized(output, stamp, self.config['frame_id'],
                                       max_strands=self.config['markers.max_strands'])
+        if render is not None:      # float32 render strands: marker kernels of their own
+            build_marker_array_serialized(render, stamp, self.config['frame_id'],
+                                          max_strands=self.config['render.markers_max_strands'])
 
     def _open_rerun(self, groom):
         c = self.config

@@ -19,9 +19,10 @@ Set up once, in the head frame, from the groom's rest shape (seeded, so the same
   length at the tip (dry hair is not perfectly combed); a length up to ``LENGTH_JITTER`` short
   of the guides', in whole segments.
 
-Per step (:func:`build_render_strands`, numba, parallel over render strands, into buffers
-allocated once), point ``k`` of a render strand, with ``u = k / (P - 1)`` (root 0, tip 1) and
-``x_i[k]``, ``S_i[k]`` particle ``k`` of its guide ``i`` and that particle's saturation::
+Per step (:func:`build_render_strands`, numba, parallel over chunks of render strands, into
+float32 buffers allocated once), point ``k`` of a render strand, with ``u = k / (P - 1)`` (root
+0, tip 1) and ``x_i[k]``, ``S_i[k]`` particle ``k`` of its guide ``i`` and that particle's
+saturation::
 
     base     = sum_i w_i x_i[k] + R offset + u R jitter       (R, t: the head pose)
     S        = sum_i w_i S_i[k]
@@ -35,6 +36,10 @@ a thickness. Points that end inside the head's collision ellipsoid are pushed ou
 along the ray from the head centre (grooms that collide with the head only). ``P`` is the
 guides' largest particle count; render strand ``r`` has ``curve_count[r] <= P`` points, stored
 one strand after the other.
+
+The build computes and stores in float32, the precision RViz and Rerun draw at: half the bytes
+of float64 and twice the SIMD lanes; a point is within a few float32 roundings (well under a
+micrometre on a head) of the float64 formulas above (:func:`build_render_strands_reference`).
 """
 
 from dataclasses import dataclass
@@ -48,6 +53,7 @@ LENGTH_JITTER = 0.1      # render strands are 0 .. 10 % shorter than their guide
 FASTMATH = {'reassoc', 'contract', 'arcp', 'nsz'}   # not nnan / ninf: output finite
 TIP_JITTER = 0.25        # tip offset, x the nearest-guide distance (standard deviation)
 LONE_SPACING = 0.004     # m: the "nearest-guide distance" of a groom with a single guide
+CHUNKS = 64              # the build's chunks of render strands, each by one thread, in order
 
 
 @dataclass
@@ -58,8 +64,8 @@ class RenderOutput:
     ``HairOutput``: render strand ``r`` is points ``curve_offset[r] ..`` ``+ curve_count[r]``.
     """
 
-    positions: np.ndarray      # (R * P, 3) float64, strand by strand, root to tip
-    saturation: np.ndarray     # (R * P,) float64, interpolated from the guides
+    positions: np.ndarray      # (R * P, 3) float32, strand by strand, root to tip
+    saturation: np.ndarray     # (R * P,) float32, interpolated from the guides
     guide: np.ndarray          # (R,) int32, the clump guide of each render strand
     curve_index: np.ndarray    # (R * P,) int32, 0 .. R * P - 1
     curve_offset: np.ndarray   # (R,) int32
@@ -211,9 +217,13 @@ class RenderStrands:
         count = np.maximum(p - drop, 2).astype(np.int32)
         first = (np.cumsum(count) - count).astype(np.int32)
         total = int(count.sum())
-        self._xs = np.empty((3, rest_local.shape[0]))     # scratch: the guides, transposed
+        u = np.arange(p) / (p - 1)
+        self._along = u.astype(np.float32)                  # u of point k
+        self._taper = (u * (2.0 - u)).astype(np.float32)    # u (2 - u): the pull's profile
+        self._guides_t = self._guide_scratch(rest_local.shape[0])
         self.output = RenderOutput(
-            positions=np.zeros((total, 3)), saturation=np.zeros(total),
+            positions=np.zeros((total, 3), dtype=np.float32),
+            saturation=np.zeros(total, dtype=np.float32),
             guide=self.guides[:, 0].copy(), curve_index=np.arange(total, dtype=np.int32),
             curve_offset=first, curve_count=count)
 
@@ -228,33 +238,39 @@ class RenderStrands:
         """Number of render strands."""
         return self.guides.shape[0]
 
+    @staticmethod
+    def _guide_scratch(particles):
+        """Rows x, y, z (from the head centre) and saturation of the guide particles."""
+        return np.empty((4, particles), dtype=np.float32)
+
     def build(self, x, saturation, strand_offset, strand_count, rotation, translation,
               collision_axes, collide, gather):
         """Rebuild every render strand from the guides' positions and saturation."""
         out = self.output
-        if self._xs.shape[1] != x.shape[0]:         # another particle count: not at a step
-            self._xs = np.empty((3, x.shape[0]))
+        if self._guides_t.shape[1] != x.shape[0]:   # another particle count: not at a step
+            self._guides_t = self._guide_scratch(x.shape[0])
         build_render_strands(x, saturation, strand_offset, strand_count, self.guides,
                              self.weights, self.offset, self.jitter, out.curve_offset,
-                             out.curve_count, np.ascontiguousarray(rotation, dtype=np.float64),
+                             out.curve_count, self._along, self._taper,
+                             np.ascontiguousarray(rotation, dtype=np.float64),
                              np.ascontiguousarray(translation, dtype=np.float64),
                              np.ascontiguousarray(collision_axes, dtype=np.float64),
-                             bool(collide), float(gather), self.points, self._xs,
-                             out.positions, out.saturation)
+                             bool(collide), float(gather), self._guides_t, out.positions,
+                             out.saturation)
         return out
 
 
 @njit(cache=True, inline='always')
-def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, u, gather, rot,
-                  trans, ia0, ia1, ia2, limit, out_flat, out_sat, j):
-    """Point ``j`` of a render strand, from the guides' particles ``a0, a1, a2``.
+def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, pull_gain,
+                  quadric, centre, limit, out_flat, out_sat, j):
+    """Point ``j`` of a render strand, from the guides' particles ``a0, a1, a2``, in float32.
 
-    The particles weighted, plus the offsets ``o``, pulled, and pushed out of the head when
-    inside it and below ``limit`` (0: never).
-
-    Branch free and on unsigned indices (no wraparound tests), so the loop over a strand's
-    points vectorises: ``xs, ys, zs`` are the guides' coordinates, ``out_flat``
-    the positions flattened.
+    ``xs, ys, zs`` are the guides' coordinates from the head centre ``centre``, ``o`` the
+    strand's offsets at this point, ``pull_gain`` gather x u (2 - u). The point is pulled,
+    then pushed out of the head when ``d^T Q d`` is below 1 and ``limit`` (0: never);
+    ``quadric`` is ``Q`` as (xx, 2 xy, 2 xz, yy, 2 yz, zz). Branch free and on unsigned indices
+    (no wraparound tests), so the loop over a strand's points vectorises; ``out_flat`` is the
+    positions flattened.
     """
     cx = xs[a0]
     cy = ys[a0]
@@ -263,82 +279,107 @@ def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, u,
     by = oy + w0 * cy + w1 * ys[a1] + w2 * ys[a2]
     bz = oz + w0 * cz + w1 * zs[a1] + w2 * zs[a2]
     s = w0 * saturation[a0] + w1 * saturation[a1] + w2 * saturation[a2]
-    pull = min(max(gather * s * (2.0 - s) * u * (2.0 - u), 0.0), 1.0)
-    qx = bx + pull * (cx - bx)
-    qy = by + pull * (cy - by)
-    qz = bz + pull * (cz - bz)
-    dx = qx - trans[0]
-    dy = qy - trans[1]
-    dz = qz - trans[2]
-    # Head frame R^T (q - t), scaled by the semi-axes: inside when below 1.
-    lx = (rot[0, 0] * dx + rot[1, 0] * dy + rot[2, 0] * dz) * ia0
-    ly = (rot[0, 1] * dx + rot[1, 1] * dy + rot[2, 1] * dz) * ia1
-    lz = (rot[0, 2] * dx + rot[1, 2] * dy + rot[2, 2] * dz) * ia2
-    inside = lx * lx + ly * ly + lz * lz
-    scale = 1.0 / np.sqrt(max(inside, 1e-18))
-    push = (inside > 1e-18) & (inside < limit)      # onto the ellipsoid, along the ray
+    pull = min(max(pull_gain * s * (np.float32(2.0) - s), np.float32(0.0)), np.float32(1.0))
+    dx = bx + pull * (cx - bx)
+    dy = by + pull * (cy - by)
+    dz = bz + pull * (cz - bz)
+    qxx, qxy, qxz, qyy, qyz, qzz = quadric
+    inside = dx * (qxx * dx + qxy * dy + qxz * dz) + dy * (qyy * dy + qyz * dz) + qzz * dz * dz
+    tiny = np.float32(1e-18)
+    push = (inside > tiny) & (inside < limit)       # onto the ellipsoid, along the ray
+    scale = np.float32(1.0) / np.sqrt(max(inside, tiny)) if push else np.float32(1.0)
     i = np.uint64(3) * j
-    out_flat[i] = trans[0] + dx * scale if push else qx
-    out_flat[i + np.uint64(1)] = trans[1] + dy * scale if push else qy
-    out_flat[i + np.uint64(2)] = trans[2] + dz * scale if push else qz
+    out_flat[i] = centre[0] + dx * scale
+    out_flat[i + np.uint64(1)] = centre[1] + dy * scale
+    out_flat[i + np.uint64(2)] = centre[2] + dz * scale
     out_sat[j] = s
+
+
+@njit(cache=True, inline='always')
+def _quadric_entry(rot, axes, a, b):
+    """Entry ``(a, b)`` of ``Q = R diag(1 / axes^2) R^T``, doubled off the diagonal, float32."""
+    entry = 0.0
+    for c in range(3):
+        entry += rot[a, c] * rot[b, c] / (axes[c] * axes[c])
+    return np.float32(entry if a == b else 2.0 * entry)
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
 def build_render_strands(x, saturation, strand_offset, strand_count, guides, weights, offset,
-                         jitter, out_offset, out_count, rot, trans, axes, collide, gather,
-                         points, xs, out_pos, out_sat):
-    """Render strand points from the guides (formulas in the module docstring).
+                         jitter, out_offset, out_count, along, taper, rot, trans, axes,
+                         collide, gather, guides_t, out_pos, out_sat):
+    """Render strand points from the guides (formulas in the module docstring), in float32.
 
     Point ``k`` reads particle ``k`` of each guide (``min(k, count - 1)``: a shorter guide
     ends at its tip), so there is no resampling along the strands: three weighted sums per
-    point, the pull, and the head test. ``xs`` (3, particles) is scratch: the guide positions
-    transposed, so a strand reads each coordinate contiguously. Up to the shortest of its
-    three guides a strand needs no clamping (all of it when the guides have equal counts).
+    point, the pull, and the head test ``d^T Q d < 1`` (``d`` from the head centre, ``Q = R
+    diag(1 / axes^2) R^T``). ``guides_t`` (4, particles) is scratch: the guide positions from
+    the head centre and the saturation, transposed, so a strand reads each contiguously. Up to
+    the shortest of its three guides a strand needs no clamping (all of it when the guides
+    have equal counts). ``along`` and ``taper`` hold ``u`` and ``u (2 - u)`` of each point.
     """
     for i in prange(x.shape[0]):
-        xs[0, i] = x[i, 0]
-        xs[1, i] = x[i, 1]
-        xs[2, i] = x[i, 2]
+        guides_t[0, i] = x[i, 0] - trans[0]
+        guides_t[1, i] = x[i, 1] - trans[1]
+        guides_t[2, i] = x[i, 2] - trans[2]
+        guides_t[3, i] = saturation[i]
     out_flat = out_pos.reshape(-1)
-    X = xs[0]
-    Y = xs[1]
-    Z = xs[2]
-    ia0 = 1.0 / axes[0]
-    ia1 = 1.0 / axes[1]
-    ia2 = 1.0 / axes[2]
-    limit = 1.0 if collide else 0.0
-    step = 1.0 / (points - 1)
-    for r in prange(guides.shape[0]):
-        # The head-frame offsets in the world: rotated by the head, once per strand.
-        ox = rot[0, 0] * offset[r, 0] + rot[0, 1] * offset[r, 1] + rot[0, 2] * offset[r, 2]
-        oy = rot[1, 0] * offset[r, 0] + rot[1, 1] * offset[r, 1] + rot[1, 2] * offset[r, 2]
-        oz = rot[2, 0] * offset[r, 0] + rot[2, 1] * offset[r, 1] + rot[2, 2] * offset[r, 2]
-        jx = rot[0, 0] * jitter[r, 0] + rot[0, 1] * jitter[r, 1] + rot[0, 2] * jitter[r, 2]
-        jy = rot[1, 0] * jitter[r, 0] + rot[1, 1] * jitter[r, 1] + rot[1, 2] * jitter[r, 2]
-        jz = rot[2, 0] * jitter[r, 0] + rot[2, 1] * jitter[r, 1] + rot[2, 2] * jitter[r, 2]
-        g0, g1, g2 = guides[r, 0], guides[r, 1], guides[r, 2]
-        w0, w1, w2 = weights[r, 0], weights[r, 1], weights[r, 2]
-        s0 = np.uint64(strand_offset[g0])
-        s1 = np.uint64(strand_offset[g1])
-        s2 = np.uint64(strand_offset[g2])
-        e0 = np.uint64(strand_count[g0] - 1)
-        e1 = np.uint64(strand_count[g1] - 1)
-        e2 = np.uint64(strand_count[g2] - 1)
-        first = np.uint64(out_offset[r])
-        count = np.uint64(out_count[r])
-        plain = min(count, min(e0, min(e1, e2)) + np.uint64(1))
-        u = 0.0
-        for k in range(plain):                      # no guide has ended yet
-            _render_point(X, Y, Z, saturation, s0 + k, s1 + k, s2 + k, w0, w1, w2, ox + u * jx,
-                          oy + u * jy, oz + u * jz, u, gather, rot, trans, ia0, ia1, ia2,
-                          limit, out_flat, out_sat, first + k)
-            u += step
-        for k in range(plain, count):               # a guide has ended: its tip
-            u = k * step
-            _render_point(X, Y, Z, saturation, s0 + min(k, e0), s1 + min(k, e1), s2 + min(k, e2),
-                          w0, w1, w2, ox + u * jx, oy + u * jy, oz + u * jz, u, gather, rot,
-                          trans, ia0, ia1, ia2, limit, out_flat, out_sat, first + k)
+    xs = guides_t[0]
+    ys = guides_t[1]
+    zs = guides_t[2]
+    ss = guides_t[3]
+    quadric = (_quadric_entry(rot, axes, 0, 0), _quadric_entry(rot, axes, 0, 1),
+               _quadric_entry(rot, axes, 0, 2), _quadric_entry(rot, axes, 1, 1),
+               _quadric_entry(rot, axes, 1, 2), _quadric_entry(rot, axes, 2, 2))
+    centre = (np.float32(trans[0]), np.float32(trans[1]), np.float32(trans[2]))
+    limit = np.float32(1.0 if collide else 0.0)
+    pull_gain = np.float32(gather)
+    points = np.uint64(along.shape[0])
+    n = guides.shape[0]
+    for c in prange(CHUNKS):
+        lo, hi = c * n // CHUNKS, (c + 1) * n // CHUNKS
+        if lo == hi:
+            continue
+        chunk_end = np.uint64(out_offset[hi - 1] + out_count[hi - 1])
+        for r in range(lo, hi):
+            # The head-frame offsets in the world: rotated by the head, once per strand.
+            ox = rot[0, 0] * offset[r, 0] + rot[0, 1] * offset[r, 1] + rot[0, 2] * offset[r, 2]
+            oy = rot[1, 0] * offset[r, 0] + rot[1, 1] * offset[r, 1] + rot[1, 2] * offset[r, 2]
+            oz = rot[2, 0] * offset[r, 0] + rot[2, 1] * offset[r, 1] + rot[2, 2] * offset[r, 2]
+            jx = rot[0, 0] * jitter[r, 0] + rot[0, 1] * jitter[r, 1] + rot[0, 2] * jitter[r, 2]
+            jy = rot[1, 0] * jitter[r, 0] + rot[1, 1] * jitter[r, 1] + rot[1, 2] * jitter[r, 2]
+            jz = rot[2, 0] * jitter[r, 0] + rot[2, 1] * jitter[r, 1] + rot[2, 2] * jitter[r, 2]
+            ox, oy, oz = np.float32(ox), np.float32(oy), np.float32(oz)
+            jx, jy, jz = np.float32(jx), np.float32(jy), np.float32(jz)
+            g0, g1, g2 = guides[r, 0], guides[r, 1], guides[r, 2]
+            w0 = np.float32(weights[r, 0])
+            w1 = np.float32(weights[r, 1])
+            w2 = np.float32(weights[r, 2])
+            s0 = np.uint64(strand_offset[g0])
+            s1 = np.uint64(strand_offset[g1])
+            s2 = np.uint64(strand_offset[g2])
+            e0 = np.uint64(strand_count[g0] - 1)
+            e1 = np.uint64(strand_count[g1] - 1)
+            e2 = np.uint64(strand_count[g2] - 1)
+            first = np.uint64(out_offset[r])
+            count = np.uint64(out_count[r])
+            plain = min(e0, min(e1, e2)) + np.uint64(1)
+            # All P points where they fit in the chunk: those past the strand's end land on the
+            # next strands' first points, which those strands (later in this chunk) overwrite.
+            # So the vector loop has no scalar remainder, and no chunk writes into another
+            # (strands are stored in order: the next one starts at first + count).
+            reach = min(plain, min(points, chunk_end - first))
+            for k in range(reach):                  # no guide has ended yet
+                u = along[k]
+                _render_point(xs, ys, zs, ss, s0 + k, s1 + k, s2 + k, w0, w1, w2, ox + u * jx,
+                              oy + u * jy, oz + u * jz, pull_gain * taper[k], quadric, centre,
+                              limit, out_flat, out_sat, first + k)
+            for k in range(min(reach, count), count):   # a guide has ended: its tip
+                u = along[k]
+                _render_point(xs, ys, zs, ss, s0 + min(k, e0), s1 + min(k, e1), s2 + min(k, e2),
+                              w0, w1, w2, ox + u * jx, oy + u * jy, oz + u * jz,
+                              pull_gain * taper[k], quadric, centre, limit, out_flat, out_sat,
+                              first + k)
 
 
 def build_render_strands_reference(render, x, saturation, strand_offset, strand_count,
