@@ -602,9 +602,11 @@ def warm_up():
     log = rclpy.logging.get_logger(NODE_NAME)
     log.info('compiling the numba kernels (seconds on the first run, then cached) ...')
     t0 = time.monotonic()
-    output = simulator.warm_up().output
-    build_point_cloud(output, TimeMsg(), NODE_NAME)
-    build_marker_array_serialized(output, TimeMsg(), NODE_NAME, max_strands=1)
+    tiny = simulator.warm_up()
+    build_point_cloud(tiny.output, TimeMsg(), NODE_NAME)
+    build_marker_array_serialized(tiny.output, TimeMsg(), NODE_NAME, max_strands=1)
+    # Render strands are float32: the marker kernels of that type are others.
+    build_marker_array_serialized(tiny.render_output, TimeMsg(), NODE_NAME, max_strands=1)
     log.info(f'kernels ready in {time.monotonic() - t0:.1f} s')
 
 

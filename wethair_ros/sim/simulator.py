@@ -373,14 +373,15 @@ def warm_up(params=None):
     needs; which ones a run calls depends only on the passes that run. A dry first step skips
     cohesion and the water exchange, and still hair skips the head collision and refinement:
     two soaked strands thick enough to touch, on a turning head, run them all, with each
-    ``density.method``. Otherwise they would compile in the middle of a run (seconds each on
-    a cold cache). Returns the last tiny simulator, for warming what reads its output.
+    ``density.method``, with render strands. Otherwise they would compile in the middle of a
+    run (seconds each on a cold cache). Returns the last tiny simulator, for warming what
+    reads its output.
     """
     for method in DENSITY_PASSES:
         tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
                               'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
                               'wetness.initial': 1.0, 'adaptive.enabled': True,
-                              'density.method': method})
+                              'render.strands_per_guide': 2, 'density.method': method})
         for k in range(4):
             angle = 0.3 * (k + 1)
             tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
