@@ -11,7 +11,7 @@ import types
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
@@ -160,7 +160,7 @@ def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
         step(dt, substeps)
     node.sim.step = slow_step
     node.diag_pub.publish = lambda msg: times.append(time.monotonic())
-    executor = MultiThreadedExecutor(num_threads=node_module.EXECUTOR_THREADS, context=context)
+    executor = SingleThreadedExecutor(context=context)   # as the node's main()
     executor.add_node(node)
     deadline = time.monotonic() + 3.0
     try:

@@ -12,6 +12,7 @@ import math
 import sys
 import threading
 import time
+import traceback
 
 from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -19,8 +20,7 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle, ParameterException
-from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 import rclpy.logging
 from rclpy.node import Node
 from rclpy.time import Time
@@ -45,7 +45,6 @@ NODE_LEVEL = ('rate_hz', 'max_step', 'frame_id', 'points.', 'markers.', 'diagnos
               'rerun.', 'render.markers_')
 # Executor threads: for the step, head poses, diagnostics, and the rest (wetness, parameters,
 # reset).
-EXECUTOR_THREADS = 4
 
 
 class ConfigError(ValueError):
@@ -83,13 +82,20 @@ class WetHairNode(Node):
         self._pending_pose = None       # latest accepted (position, quaternion, stamp)
         self._pose_fresh = False        # a pose arrived since the last step
         self._poses = PoseTrack()       # accepted poses by time (s), for the substeps' path
-        # Poses arrive on their own thread (callback group), also while a long step runs.
+        # Poses arrive on the executor thread while a step runs on its own.
         self._lock = threading.Lock()
-        # The step has a callback group of its own (its timer is always ready on a machine that
-        # cannot hold rate_hz, and would starve anything sharing its group); parameters and
-        # the reset service wait for the step to end on this lock instead.
+        # Steps run on a thread of their own that the step timer wakes; every callback (poses,
+        # wetness, parameters, the reset service, diagnostics) on the one executor thread, so
+        # diagnostics come on time during a long step. Steps as callbacks of a
+        # MultiThreadedExecutor left its thread spinning in Python on entities whose callback
+        # group was busy, holding the GIL that the step needs between its kernels: the
+        # default scene stepped in 0.4-0.8 s instead of 20-25 ms. Parameters and the reset
+        # service wait for the step to end on this lock.
         self._sim_lock = threading.Lock()
-        self._step_group = MutuallyExclusiveCallbackGroup()
+        self._step_wanted = threading.Event()
+        self._stopping = threading.Event()
+        self._step_thread = threading.Thread(target=self._run_steps, name='wethair_step',
+                                             daemon=True)
         self._last_pose_stamp = None
         self._teleport_pending = False
         self._received = {'poses': 0, 'wetness': 0}
@@ -105,8 +111,7 @@ class WetHairNode(Node):
         self.markers_pub = interface.MARKERS.publisher(self)
         self.render_markers_pub = interface.RENDER_MARKERS.publisher(self)
         self.diag_pub = interface.DIAGNOSTICS.publisher(self)
-        interface.HEAD_POSE.subscription(self, self._on_pose,
-                                         callback_group=MutuallyExclusiveCallbackGroup())
+        interface.HEAD_POSE.subscription(self, self._on_pose)
         interface.WETNESS.subscription(self, self._on_wetness)
         interface.RESET.service(self, self._on_reset)
         self.add_on_set_parameters_callback(self._check_parameters)
@@ -116,8 +121,6 @@ class WetHairNode(Node):
         self._wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._step_timer = None
         self._start_step_timer()
-        # Diagnostics in their own callback group: on time even while one step takes longer.
-        self._diag_group = MutuallyExclusiveCallbackGroup()
         self._diag_timer = self._create_diag_timer()
         self._previous_markers = None
         self._marker_times = collections.deque(maxlen=2)   # when the last markers went out
@@ -142,6 +145,8 @@ class WetHairNode(Node):
             f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
             f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
         self._check_threads()
+        self.step_failed = False
+        self._step_thread.start()
 
     # --- set-up -------------------------------------------------------------------------------
     def _declare_parameters(self):
@@ -214,12 +219,12 @@ class WetHairNode(Node):
     def _start_step_timer(self):
         if self._step_timer is not None:
             self.destroy_timer(self._step_timer)
-        self._step_timer = self.create_timer(1.0 / self.config['rate_hz'], self._tick,
-                                             clock=self._wall, callback_group=self._step_group)
+        self._step_timer = self.create_timer(1.0 / self.config['rate_hz'],
+                                             self._step_wanted.set, clock=self._wall)
 
     def _create_diag_timer(self):
         return self.create_timer(self.config['diagnostics.period'], self._publish_diagnostics,
-                                 clock=self._wall, callback_group=self._diag_group)
+                                 clock=self._wall)
 
     def _check_threads(self):
         requested = self.config['threads']
@@ -368,6 +373,21 @@ class WetHairNode(Node):
             self._diag_timer = self._create_diag_timer()
 
     # --- the step -----------------------------------------------------------------------------
+    def _run_steps(self):
+        """The step thread: a step per tick of the step timer, back to back when late."""
+        while True:
+            self._step_wanted.wait()
+            self._step_wanted.clear()
+            if self._stopping.is_set():
+                return
+            try:
+                self._tick()
+            except Exception:   # a bug: stop the node, as an exception in a callback would
+                self.get_logger().fatal('the step failed:\n' + traceback.format_exc())
+                self.step_failed = True
+                self.context.try_shutdown()
+                return
+
     @_quiet_at_shutdown
     def _tick(self):
         """One step: the real time since the last one, capped at ``max_step``."""
@@ -559,6 +579,10 @@ class WetHairNode(Node):
 
     def destroy_node(self):
         """Close the Rerun recording once the step in flight is done, then the node."""
+        self._stopping.set()
+        self._step_wanted.set()
+        if self._step_thread.is_alive():
+            self._step_thread.join()
         with self._sim_lock:
             self.rerun.close()
         super().destroy_node()
@@ -614,7 +638,7 @@ def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
     warm_up()
-    return run_node(WetHairNode, lambda: MultiThreadedExecutor(num_threads=EXECUTOR_THREADS),
+    return run_node(WetHairNode, SingleThreadedExecutor,
                     NODE_NAME, args, config_errors=ConfigError)
 
 

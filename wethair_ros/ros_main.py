@@ -53,8 +53,9 @@ def exit_on_signal(node_name):
 def run_node(make_node, make_executor, node_name, args=None, config_errors=()):
     """Spin ``make_node()`` with ``make_executor()`` until a signal; return the exit status.
 
-    0 however it stops (a signal at any moment, or the node shutting its context down); 2 with
-    one FATAL line when ``make_node`` raises one of ``config_errors``.
+    0 however it stops (a signal at any moment, or the node shutting its context down); 1 when
+    the node stopped on an error it logged (``node.step_failed``); 2 with one FATAL line when
+    ``make_node`` raises one of ``config_errors``.
     """
     exit_on_signal(node_name)
     rclpy.init(args=args)
@@ -78,5 +79,7 @@ def run_node(make_node, make_executor, node_name, args=None, config_errors=()):
     finally:
         if node is not None:
             node.destroy_node()
+            if getattr(node, 'step_failed', False):
+                status = 1      # the node stopped itself on an error it logged
         rclpy.try_shutdown()
     return status
