@@ -29,4 +29,4 @@ def context(request):
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=getattr(request.module, 'CONTEXT_DOMAIN', 90))
     yield ctx
-    rclpy.shutdown(context=ctx)
+    ctx.try_shutdown()   # a test may have shut it down (the node stopping itself)

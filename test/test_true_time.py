@@ -172,3 +172,22 @@ def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
         executor.shutdown()
     during = [t for t in times if long_step[0] < t < long_step[1]]
     assert len(during) >= 4, (len(during), times, long_step)    # 8 on time; none before
+
+
+def test_a_step_that_raises_stops_the_node_with_its_traceback(context, capfd):
+    """A bug in a step ends the node (FATAL, exit status 1), as an exception in a callback."""
+    node = node_module.WetHairNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {**SCENE, 'use_sim_time': False}.items()])
+
+    def broken_step(dt, substeps):
+        raise ZeroDivisionError('a bug in the step')
+    node.sim.step = broken_step
+    try:
+        node._step_wanted.set()                 # what the step timer does
+        node._step_thread.join(timeout=10.0)
+        assert not node._step_thread.is_alive()
+        assert node.step_failed and not context.ok()
+        err = capfd.readouterr().err
+        assert 'the step failed' in err and 'ZeroDivisionError: a bug in the step' in err
+    finally:
+        node.destroy_node()
