@@ -788,7 +788,7 @@ def markdown(report):
     with_base = [s for s in scenes if s.get('baselines_ms')]
     if with_base:
         lines += _section(report, 'Baselines', 'The same physics on the same scene state '
-                          '(`wethair_ros/baselines.py`): median ms per step (steps timed), '
+                          '(`wethair_ros/tools/baselines.py`): median ms per step (steps timed), '
                           'ratio to the real step, ratio of the neighbour stages (cohesion + '
                           'neighbours + density) alone, and the largest position difference '
                           'from the real simulator stepped alike from the same state, after one '
