@@ -378,8 +378,8 @@ class WetHairNode(Node):
         while True:
             self._step_wanted.wait()
             self._step_wanted.clear()
-            if self._stopping.is_set():
-                return
+            if self._stopping.is_set() or not self.context.ok():
+                return      # stopped, or a signal shut the context down: no step after it
             try:
                 self._tick()
             except Exception:   # a bug: stop the node, as an exception in a callback would
@@ -466,6 +466,13 @@ class WetHairNode(Node):
             self.unpublished_non_finite += 1     # the fault guard should make this impossible
             self._warn('unpublished', 'non-finite particle state: nothing published this step')
             return
+        render = self.sim.render_output
+        # The recording first: a signal that shuts the context down under this step makes the
+        # publishers fail, and the recording still has every step the summary counts.
+        if self.rerun.active:
+            self.rerun.log_frame(step, self.sim.sim_time, self.get_clock().now().nanoseconds,
+                                 self.sim.head.position, self.sim.head.quaternion, out,
+                                 self.sim.stats(), render)
         stamp = self.get_clock().now().to_msg()
         frame = c['frame_id']
         if c['points.decimation'] and step % c['points.decimation'] == 0:
@@ -482,7 +489,6 @@ class WetHairNode(Node):
             self._previous_markers = marker_count(self.sim.state.n_strands,
                                                   c['markers.max_strands'])
             self._first_published()
-        render = self.sim.render_output
         if render is not None and c['render.markers_decimation'] \
                 and step % c['render.markers_decimation'] == 0:
             self.render_markers_pub.publish(build_marker_array_serialized(
@@ -490,10 +496,6 @@ class WetHairNode(Node):
                 previous_count=self._previous_render_markers))
             self._previous_render_markers = marker_count(
                 render.n_strands, c['render.markers_max_strands'], head=False)
-        if self.rerun.active:
-            self.rerun.log_frame(step, self.sim.sim_time, self.get_clock().now().nanoseconds,
-                                 self.sim.head.position, self.sim.head.quaternion, out,
-                                 self.sim.stats(), render)
 
     def _marker_lifetime(self):
         """Lifetime (s) of the strands markers about to go out.
