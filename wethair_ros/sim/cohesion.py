@@ -57,7 +57,7 @@ printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
 Eq. 3 (``density``) visits each pair once, from the particle first in the grid's sorted order,
 and adds the term to both particles, into one accumulator row per slice (``neighbours.SLICES``)
 so that threads never write the same memory. Eq. 1 evaluates each pair from both sides, every
-particle summing its own terms (see ``cohesion_forces`` for why).
+particle summing its own terms (see ``cohesion_pass`` for why).
 """
 
 import math
@@ -66,7 +66,6 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
-from .separation import _apply_delta
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -399,7 +398,7 @@ class CohesionPass:
         """
         self.drag = float(drag)
         if self._evaluate(p, state, rho, dt, self.delta_p):
-            _apply_delta(p, self.delta_p, state.n)
+            p[:state.n] += self.delta_p[:state.n]   # in place, no allocation
 
     def _evaluate(self, x, state, rho, dt, out):
         n = state.n

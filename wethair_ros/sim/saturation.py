@@ -289,8 +289,8 @@ class SaturationPass:
         self.max_ratio_diff = self._max_ratio(self.cond_diff)
         self.max_ratio_grav = self._max_ratio(self.cond_grav)
 
-        self.stiffness_scale = state.stiffness_scale   # the state's arrays (carried over)
-        self.damping_scale = state.damping_scale
+        self.stiffness_scale = np.ones(n)   # derived from S each run (not carried over)
+        self.damping_scale = np.ones(n)
         self.absorbed = 0.0
         self.dripped = 0.0
         self.evaporated = 0.0

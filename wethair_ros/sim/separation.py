@@ -22,14 +22,6 @@ SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolve
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
 
 
-@njit(cache=True)
-def _apply_delta(p, delta, n):
-    for i in range(n):
-        p[i, 0] += delta[i, 0]
-        p[i, 1] += delta[i, 1]
-        p[i, 2] += delta[i, 2]
-
-
 # Rows of the separation's working array, one row (one cache line) per sorted particle: the
 # partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
 # 3-4x faster than separate arrays.

@@ -56,8 +56,6 @@ class HairState:
         self.density_other = np.zeros(n)   # eq. 3 over particles of other strands only
         # Carried over from one step to the next by the passes that write them.
         self.rho_cohesion = np.zeros(n)    # eq. 1's density (the density pass, last step's end)
-        self.stiffness_scale = np.ones(n)  # wet hair is stiffer ... (the saturation pass)
-        self.damping_scale = np.ones(n)    # ... and more damped
         self.drip_pending = np.zeros(self.n_strands)   # kg dripped per tip, not yet a drop
         self.was_refined = np.zeros(n, dtype=np.bool_)  # refinement hysteresis (adaptive)
         self.update_inverse_mass()
