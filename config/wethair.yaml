@@ -92,10 +92,11 @@
     # a particle faster than this resets its strand (fault guard) [m/s] range 0.1 .. 10000
     dynamics.max_speed: 50.0
 
+    # hair-hair terms (eqs. 1 and 3 between strands) by exact pair sums, or from a splatted volume (linear in the hair, a few % off; docs/physics.md) one of pairs | volume
+    interactions: "pairs"
+
     # density support alpha * d0 (eq. 3) range 0.5 .. 16
     density.alpha: 4.0
-    # eq. 3 by exact pair sums, or its other-strand part from a splatted volume (faster, a few % off) one of pairs | volume
-    density.method: "pairs"
 
     # cohesion between wet strands (eq. 1)
     cohesion.enabled: true

@@ -32,10 +32,11 @@ def shipped(name):
     return {k: v for k, v in values.items() if k in parameters.BY_NAME}
 
 
-def settle(config, rate_hz, substeps):
+def settle(config, rate_hz, substeps, interactions='pairs'):
     """The config soaked on a still head for ``SECONDS``; returns the simulator and speeds."""
     sim = HairSimulator({**shipped(config), 'wetness.initial': 1.0, 'rate_hz': float(rate_hz),
-                         'substeps': substeps, 'rerun.mode': 'none'})
+                         'substeps': substeps, 'rerun.mode': 'none',
+                         'interactions': interactions})
     dt = 1.0 / rate_hz
     for _ in range(int(round(SECONDS * rate_hz))):
         sim.step(dt)
@@ -43,11 +44,22 @@ def settle(config, rate_hz, substeps):
     return sim, np.linalg.norm(st.x - st.x_prev, axis=1) / dt
 
 
-@pytest.mark.parametrize('substeps', [1, 2, 4])
-@pytest.mark.parametrize('rate_hz', [30, 60])
-@pytest.mark.parametrize('config', ['wethair', 'two_strands'])
-def test_soaked_hair_comes_to_rest(config, rate_hz, substeps):
-    sim, speed = settle(config, rate_hz, substeps)
+# The volume path (interactions = volume) at substeps of 1/120 s: about 2 % of the particles,
+# whole strands at the edge of a clump, keep swinging at ~8 mm/s (measured after 3, 5, 8 and
+# 12 s alike); at 1/30, 1/60 and 1/240 s it rests.
+SWINGS = pytest.mark.xfail(strict=True, reason='the volume pull keeps some strands swinging '
+                           'at 1/120 s substeps')
+VOLUME_CASES = [('wethair', 30, 1, 'volume'), ('wethair', 30, 2, 'volume'),
+                ('wethair', 60, 1, 'volume'), pytest.param('wethair', 60, 2, 'volume',
+                                                           marks=SWINGS),
+                ('two_strands', 30, 2, 'volume'), ('two_strands', 60, 1, 'volume')]
+
+
+@pytest.mark.parametrize('config, rate_hz, substeps, interactions', [
+    (config, rate, sub, 'pairs') for config in ('wethair', 'two_strands') for rate in (30, 60)
+    for sub in (1, 2, 4)] + VOLUME_CASES)
+def test_soaked_hair_comes_to_rest(config, rate_hz, substeps, interactions):
+    sim, speed = settle(config, rate_hz, substeps, interactions)
     assert np.percentile(speed, 99) < REST_SPEED, (
         f'p99 {np.percentile(speed, 99):.4f} m/s, {np.mean(speed > REST_SPEED):.1%} moving')
     st = sim.state

@@ -1,4 +1,5 @@
-"""Eq. 3 from the splatted volume (``density.method = volume``) against the exact pair pass."""
+"""Eqs. 1 and 3 from the splatted volume (``interactions = volume``) against the exact pair
+passes."""
 
 import numba
 import numpy as np
@@ -6,7 +7,8 @@ import pytest
 
 from conftest import vigorous_pose
 from test_density import make_state, random_strands
-from wethair_ros.sim.density import DensityPass
+from wethair_ros.sim.cohesion import CohesionPass, VolumeCohesionPass
+from wethair_ros.sim.density import capped_rho, DensityPass
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.volume import compare, relative_error, VolumePass
 
@@ -30,7 +32,7 @@ def shaken():
     """A wet 300 x 16 scalp after half a second of the vigorous shake, volume method."""
     sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
                          'wetness.initial': 1.0, 'rerun.mode': 'none',
-                         'density.method': 'volume'})
+                         'interactions': 'volume'})
     for k in range(30):
         sim.set_head_pose(*vigorous_pose((k + 1) / 60))
         sim.step(1 / 60)
@@ -67,7 +69,7 @@ def test_shaken_scalp_matches_the_pair_sum(shaken):
 
 def test_scalp_at_rest_matches_and_rho_cohesion_is_the_mass():
     sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
-                         'rerun.mode': 'none', 'density.method': 'volume'})
+                         'rerun.mode': 'none', 'interactions': 'volume'})
     st = sim.state
     np.testing.assert_allclose(sim.density_pass.rho_cohesion, st.mass, rtol=1e-9)
     est = st.density.copy(), st.density_other.copy()
@@ -134,9 +136,78 @@ def test_method_switches_live():
     sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8,
                          'rerun.mode': 'none'})
     assert isinstance(sim.density_pass, DensityPass) and sim.density_pass.method == 'pairs'
-    sim.update_params({'density.method': 'volume'})
+    assert isinstance(sim.cohesion, CohesionPass)
+    sim.update_params({'interactions': 'volume'})
     assert isinstance(sim.density_pass, VolumePass)
+    assert isinstance(sim.cohesion, VolumeCohesionPass)
     sim.step(1 / 30)
     assert np.all(np.isfinite(sim.state.density))
     with pytest.raises(ValueError):
-        sim.update_params({'density.method': 'grid'})
+        sim.update_params({'interactions': 'grid'})
+
+
+# --- eq. 1 ----------------------------------------------------------------------------------
+@pytest.fixture(scope='module')
+def settled_wet():
+    """A 300 x 32 scalp settled dry, then soaked at once (no clumps yet), and eq. 1's rho."""
+    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 32,
+                         'rerun.mode': 'none'})
+    for _ in range(60):
+        sim.step(1 / 60)
+    st = sim.state
+    st.saturation[:] = 1.0
+    rho = np.zeros(st.n)
+    capped_rho(st.rho_cohesion, st.mass, sim.params['cohesion.rho_max'], rho)
+    return sim, rho
+
+
+def volume_forces(sim, rho):
+    """Eq. 1 from the volume on the simulator's state, grid in the head frame."""
+    vol = VolumeCohesionPass(sim.state, sim.params['cohesion.h'])
+    return vol.forces(sim.state, rho, frame=(sim.head.matrix(), sim.head.position))
+
+
+def test_volume_pull_follows_the_pair_sum(settled_wet):
+    """Where strands are loose, the gradient of the other strands' wet hair is eq. 1's sum.
+
+    Measured: direction cosine 0.977 in the median (0.57 at p10), magnitude 0.78 of the pair
+    sum's (0.43-1.23 at p10-p90), with the analytic strength (no fitted constant).
+    """
+    sim, rho = settled_wet
+    exact = CohesionPass(sim.state, sim.params['cohesion.h']).forces(sim.state, rho)
+    estimate = volume_forces(sim, rho)
+    magnitude = np.linalg.norm(exact, axis=1)
+    keep = magnitude > 0.01 * np.median(magnitude[magnitude > 0])
+    est = np.linalg.norm(estimate[keep], axis=1)
+    cosine = (np.sum(exact[keep] * estimate[keep], axis=1)
+              / np.maximum(magnitude[keep] * est, 1e-300))   # 0 where the volume has none
+    assert np.median(cosine) > 0.9
+    assert 0.6 < np.median(est / magnitude[keep]) < 1.3
+    # Not pair by pair, so not cancelling to round-off as the pair sum does; nearly.
+    assert np.linalg.norm(estimate.sum(axis=0)) < 0.03 * np.linalg.norm(estimate, axis=1).sum()
+
+
+def test_volume_pull_is_zero_when_dry(settled_wet):
+    sim, rho = settled_wet
+    saturation = sim.state.saturation.copy()
+    try:
+        sim.state.saturation[:] = 0.0
+        assert not np.any(volume_forces(sim, rho))
+        sim.state.saturation[:] = saturation
+        sim.state.saturation[sim.state.strand % 2 == 0] = 0.0   # half the strands dry:
+        forces = volume_forces(sim, rho)                       # they are still pulled
+        assert np.any(forces[sim.state.strand % 2 == 0])        # (the pair mean of S)
+    finally:
+        sim.state.saturation[:] = saturation
+
+
+def test_volume_pull_ignores_the_own_strand():
+    """One strand alone, bent into a hook: its own particles never pull each other."""
+    sim = HairSimulator({'groom.kind': 'two_strands', 'groom.particles_per_strand': 9,
+                         'wetness.initial': 1.0, 'rerun.mode': 'none'})
+    st = sim.state
+    rho = st.mass.copy()
+    one = st.strand == 0
+    st.x[~one] += 1.0                   # the other strand far away, beyond any stencil
+    forces = volume_forces(sim, rho)
+    np.testing.assert_allclose(forces[one], 0.0, atol=1e-12 * np.abs(forces).max() + 1e-18)

@@ -15,13 +15,16 @@ DT = 1.0 / 60.0
 R = 0.002          # r_a + r_b for the default hair radius of 1 mm
 
 
-def two_strands(wetness):
+INTERACTIONS = ('pairs', 'volume')
+
+
+def two_strands(wetness, interactions='pairs'):
     """The paper's scene as shipped in config/two_strands.yaml, at the given wetness."""
     text = (pathlib.Path(__file__).resolve().parent.parent / 'config' / 'two_strands.yaml')
     shipped = yaml.safe_load(text.read_text())['/**']['ros__parameters']
     sim_params = {k: v for k, v in shipped.items() if k in parameters.BY_NAME}
     return HairSimulator({**sim_params, 'wetness.initial': wetness, 'adaptive.enabled': False,
-                          'rerun.mode': 'none'})
+                          'rerun.mode': 'none', 'interactions': interactions})
 
 
 def gaps(sim):
@@ -35,15 +38,17 @@ def min_cross_distance(sim):
     return np.linalg.norm(x[:9, None] - x[None, 9:], axis=2).min()
 
 
-def test_dry_strands_keep_their_gap():
-    sim = two_strands(0.0)
+@pytest.mark.parametrize('interactions', INTERACTIONS)
+def test_dry_strands_keep_their_gap(interactions):
+    sim = two_strands(0.0, interactions)
     for _ in range(240):
         sim.step(DT)
     np.testing.assert_allclose(gaps(sim), 0.006, atol=1e-6)
 
 
-def test_wet_strands_meet_at_contact_distance_tips_first():
-    sim = two_strands(1.0)
+@pytest.mark.parametrize('interactions', INTERACTIONS)
+def test_wet_strands_meet_at_contact_distance_tips_first(interactions):
+    sim = two_strands(1.0, interactions)
     first_touch = None
     for k in range(600):
         sim.step(DT)
@@ -69,11 +74,10 @@ def lower_half_nearest_other(sim):
     return d.min(axis=1).mean()
 
 
-@pytest.fixture(scope='module')
-def scalp_runs():
+def shake_and_rest(interactions):
     """The same scalp, settled dry, then 5 s of head motion and 2 s of rest, dry or wetted."""
     params = {'groom.strands': 200, 'groom.particles_per_strand': 32, 'groom.length': 0.25,
-              'adaptive.enabled': False}
+              'adaptive.enabled': False, 'interactions': interactions}
     runs = {}
     for name, wetness in (('dry', 0.0), ('wet', 1.0)):
         sim = HairSimulator(params)
@@ -91,12 +95,31 @@ def scalp_runs():
     return runs
 
 
-def test_wet_scalp_clumps_and_dry_does_not(scalp_runs):
-    dry_start, dry_end, _ = scalp_runs['dry']
-    wet_start, wet_end, _ = scalp_runs['wet']
+@pytest.fixture(scope='module')
+def runs_by_path():
+    """``shake_and_rest`` on each path of ``interactions``."""
+    return {method: shake_and_rest(method) for method in INTERACTIONS}
+
+
+@pytest.fixture(scope='module')
+def scalp_runs(runs_by_path):
+    return runs_by_path['pairs']
+
+
+@pytest.mark.parametrize('interactions', INTERACTIONS)
+def test_wet_scalp_clumps_and_dry_does_not(runs_by_path, interactions):
+    runs = runs_by_path[interactions]
+    dry_start, dry_end, _ = runs['dry']
+    wet_start, wet_end, _ = runs['wet']
     assert dry_start == pytest.approx(wet_start)             # same groom, same settling
     assert dry_end == pytest.approx(dry_start, rel=0.05)     # dry hair does not clump
     assert wet_end < 0.75 * wet_start                        # wet hair clumps clearly
+
+
+def test_both_paths_clump_alike(runs_by_path):
+    """The wet/dry contrast of the clumping measure: the volume within 20 % of the pairs."""
+    contrast = {method: runs['wet'][1] / runs['dry'][1] for method, runs in runs_by_path.items()}
+    assert contrast['volume'] == pytest.approx(contrast['pairs'], rel=0.2), contrast
 
 
 def nearest_other_strand(sim):

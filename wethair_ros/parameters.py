@@ -152,9 +152,10 @@ PARAMETERS = (
     P('dynamics.max_speed', 50.0, 'a particle faster than this resets its strand (fault guard)',
       (0.1, 1e4), unit='m/s'),
     # --- density, cohesion -----------------------------------------------------------------
+    P('interactions', 'pairs', 'hair-hair terms (eqs. 1 and 3 between strands) by exact pair '
+      'sums, or from a splatted volume (linear in the hair, a few % off; docs/physics.md)',
+      choices=('pairs', 'volume')),
     P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
-    P('density.method', 'pairs', "eq. 3 by exact pair sums, or its other-strand part from a "
-      'splatted volume (faster, a few % off)', choices=('pairs', 'volume')),
     P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
     P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
     P('cohesion.u_atten', 0.6, 'U_atten: scale of cohesion for hair in water (eq. 1)',

@@ -65,7 +65,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
+from .neighbours import CHUNKS, FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
+from .volume import VolumeGrid
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -340,8 +341,69 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
             out[i, 2] = fz
 
 
-class CohesionPass:
-    """Eq. 1: ``attract`` moves predicted positions every substep, ``forces`` reports them."""
+class _Eq1:
+    """Eq. 1's parameters and the two ways the simulator uses it (both paths share them)."""
+
+    def configure(self, state, h=None, kernel=None, delta=None, u_atten=None, s_mean=None):
+        """Change parameters (``None`` keeps the current value)."""
+        if kernel is not None:
+            if kernel not in KERNELS:
+                raise ValueError(f"unknown kernel reading '{kernel}'")
+            self.kernel = kernel
+            self.code = KERNELS[kernel]
+        if s_mean is not None:
+            if s_mean not in S_MEAN:
+                raise ValueError(f"s_mean must be one of {S_MEAN}")
+            self.s_mean = s_mean
+        self.h = float(h) if h is not None else self.h
+        self.delta = float(delta) if delta is not None else self.delta
+        self.u_atten = float(u_atten) if u_atten is not None else self.u_atten
+        self.big_r = 2.0 * float(state.radius.max())
+        self.support = kernel_support(self.code, self.big_r, self.h)
+        self._set_support()
+
+    def forces(self, state, rho, out=None, frame=None):
+        """Eq. 1's total force on every particle, (N, 3), into ``out`` (default: a new array).
+
+        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``, capped); ``frame`` the
+        head pose (rotation head -> world, position) where the path needs it. The simulator
+        moves particles with ``attract``; the forces are for tests and diagnostics (never into
+        ``state.force``, which the prediction would add to the next step).
+        """
+        out = np.zeros((state.n, 3)) if out is None else out
+        self._evaluate(state.x, state, rho, 0.0, out, frame)
+        return out
+
+    def attract(self, p, state, rho, dt, drag=0.0, frame=None):
+        """Move the predicted positions ``p`` (N, 3) by one implicit step of eq. 1 of ``dt``.
+
+        Evaluated on ``p`` every substep, after the prediction and before the minimum
+        distance: the pull of the positions it acts on, never a stale force (a force computed
+        once a step and held over the substeps adds energy every step), and never a move past
+        contact (see ``cohesion_pass``). ``frame``: as in ``forces``.
+        """
+        self.drag = float(drag)
+        if self._evaluate(p, state, rho, dt, self.delta_p, frame):
+            p[:state.n] += self.delta_p[:state.n]   # in place, no allocation
+
+    def _evaluate(self, x, state, rho, dt, out, frame):
+        """Eq. 1 on ``x`` into ``out`` (see ``_pull``); False, ``out`` zeroed, if it is 0.
+
+        ``S_mean = -1`` selects the pair mean of the saturations.
+        """
+        s_global = float(state.saturation[:state.n].mean()) if self.s_mean == 'global' else -1.0
+        scale = self.delta * self.u_atten
+        if s_global == 0.0 or scale == 0.0:
+            out[:state.n] = 0.0
+            return False
+        self._pull(x, state, rho, dt, out, frame, s_global, scale)
+        return True
+
+
+class CohesionPass(_Eq1):
+    """Eq. 1 by exact pair sums (``interactions = pairs``): the paper's equation term by term."""
+
+    method = 'pairs'    # interactions
 
     def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair'):
@@ -361,52 +423,11 @@ class CohesionPass:
         self.h = self.code = self.delta = self.u_atten = self.s_mean = None
         self.configure(state, h, kernel, delta, u_atten, s_mean)
 
-    def configure(self, state, h=None, kernel=None, delta=None, u_atten=None, s_mean=None):
-        """Change parameters (``None`` keeps the current value)."""
-        if kernel is not None:
-            if kernel not in KERNELS:
-                raise ValueError(f"unknown kernel reading '{kernel}'")
-            self.code = KERNELS[kernel]
-        if s_mean is not None:
-            if s_mean not in S_MEAN:
-                raise ValueError(f"s_mean must be one of {S_MEAN}")
-            self.s_mean = s_mean
-        self.h = float(h) if h is not None else self.h
-        self.delta = float(delta) if delta is not None else self.delta
-        self.u_atten = float(u_atten) if u_atten is not None else self.u_atten
-        self.support = kernel_support(self.code, 2.0 * float(state.radius.max()), self.h)
+    def _set_support(self):
         self.grid.set_cell_size(self.support)
 
-    def forces(self, state, rho, out=None):
-        """Eq. 1's total force on every particle, (N, 3), into ``out`` (default: a new array).
-
-        ``rho`` is the density of eq. 1 (``DensityPass.rho_cohesion``, capped). The simulator
-        moves particles with ``attract``; the forces are for tests and diagnostics (never into
-        ``state.force``, which the prediction would add to the next step).
-        """
-        out = np.zeros((state.n, 3)) if out is None else out
-        self._evaluate(state.x, state, rho, 0.0, out)
-        return out
-
-    def attract(self, p, state, rho, dt, drag=0.0):
-        """Move the predicted positions ``p`` (N, 3) by one implicit step of eq. 1 of ``dt``.
-
-        Evaluated on ``p`` every substep, after the prediction and before the minimum
-        distance: the pull of the positions it acts on, never a stale force (a force computed
-        once a step and held over the substeps adds energy every step), and never a move past
-        contact (see ``cohesion_pass``).
-        """
-        self.drag = float(drag)
-        if self._evaluate(p, state, rho, dt, self.delta_p):
-            p[:state.n] += self.delta_p[:state.n]   # in place, no allocation
-
-    def _evaluate(self, x, state, rho, dt, out):
+    def _pull(self, x, state, rho, dt, out, frame, s_global, scale):
         n = state.n
-        s_global = float(state.saturation[:n].mean()) if self.s_mean == 'global' else -1.0
-        scale = self.delta * self.u_atten
-        if s_global == 0.0 or scale == 0.0:
-            out[:n] = 0.0
-            return False
         g = self.grid
         g.build(x, n)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
@@ -423,4 +444,269 @@ class CohesionPass:
                       g.slabs, g.mask, g.lo, g.hi, self.s_strand, self.s_radius, self.s_sat,
                       self.s_rho, self.s_w, self.code, self.h, self.support, scale, s_global,
                       dt, self.su, self.sv, self.sw, drag, out)
-        return True
+
+
+# --- eq. 1 from a volume (interactions = volume) --------------------------------------------
+# Channels of the cohesion volume: eq. 1's rho, S rho, and for the bridges' drag S and S u.
+RHO, SAT_RHO, SAT, SAT_UX, SAT_UY, SAT_UZ = range(6)
+VOLUME_CHANNELS = 6
+VOLUME_CELL = 0.45        # cells of VOLUME_CELL x eq. 1's support, chosen by measurement
+# The pull fades to 0 where the other strands' hair reaches this fraction of close packing
+# (the pair kernel's pull is 0 at contact); measured: 1.0 and 0.5 left soaked hair moving.
+PACKED_FRACTION = 0.25
+
+
+@njit(cache=True, parallel=True)
+def fill_channels(n, rho, saturation, moved, values):
+    """Each particle's row of the cohesion volume (see ``RHO .. SAT_UZ``)."""
+    for i in prange(n):
+        s = saturation[i]
+        values[i, RHO] = rho[i]
+        values[i, SAT_RHO] = s * rho[i]
+        values[i, SAT] = s
+        values[i, SAT_UX] = s * moved[i, 0]
+        values[i, SAT_UY] = s * moved[i, 1]
+        values[i, SAT_UZ] = s * moved[i, 2]
+
+
+@njit(cache=True, inline='always')
+def _spline_slopes(weights, i, a):
+    """Slopes (per unit cell) of particle ``i``'s weights on axis ``a``.
+
+    For the quadratic B-spline ``w = (0.5 (0.5 - f)^2, 0.75 - f^2, 0.5 (0.5 + f)^2)``, ``f =
+    w_2 - w_0``.
+    """
+    f = weights[i, a, 2] - weights[i, a, 0]
+    return f - 0.5, -2.0 * f, 0.5 + f
+
+
+@njit(cache=True, inline='always')
+def _axis_overlap(base, weights, padded, i, j, a):
+    """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)`` and the same with ``w(x_i)``'s derivatives.
+
+    Returns ``(value, slope)``, the slope per unit cell (see ``volume.stencil_overlap``).
+    """
+    o = np.uint64(3 - min(3, max(-3, base[j, a] - base[i, a])))
+    p0 = padded[j, a, o]
+    p1 = padded[j, a, o + np.uint64(1)]
+    p2 = padded[j, a, o + np.uint64(2)]
+    d0, d1, d2 = _spline_slopes(weights, i, a)
+    return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
+            d0 * p0 + d1 * p1 + d2 * p2)
+
+
+@njit(cache=True, parallel=True, error_model='numpy')
+def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
+                    start, field, dims, values, inv_cell, grid_window, strength, s_global,
+                    packed, secant, inv_mass, dt, drag_scale, out):
+    """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
+
+    With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
+    2 (S_i grad A + grad B)``, ``A`` and ``B`` the volume of other strands' ``rho`` and ``S
+    rho`` (``s_global >= 0``: ``k rho_i S grad A``), ``k = strength``, faded to 0 as ``A /
+    rho_i`` (the other strands' hair around i in units of the stencil overlap ``K``) reaches
+    ``packed``. The field is gathered with the stencil's weights and their slopes; the
+    particle's own strand's share is taken out exactly, as in the density's gather. ``dt ==
+    0``: ``out[i] = F_i``. ``dt > 0``: the implicit diagonal step of ``cohesion_pass`` with a
+    secant stiffness ``K_i = 2 w_i |F_i| / secant`` (the volume cannot see the gap to contact;
+    it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep),
+    then the bridges' drag: with ``c_ij = drag_scale S_i S_j K_ij``, ``G = sum_j c_ij (u_j -
+    u_i)`` and ``C = sum_j c_ij`` from the ``S`` and ``S u`` channels, the move toward the
+    neighbours' by ``G / (1 + C)``. Outside the volume: nothing. Particles are visited in the
+    grid's cell order (``order``, ``start``: see ``volume.sort_cells``), so consecutive ones
+    read the same cells.
+    """
+    dt2 = dt * dt
+    ny, nz = dims[1], dims[2]
+    channels = values.shape[1]
+    for i in prange(inside.size):
+        if not inside[i]:
+            out[i, 0] = 0.0
+            out[i, 1] = 0.0
+            out[i, 2] = 0.0
+    located = start[dims[0] * ny * nz]
+    for chunk in prange(CHUNKS):
+        k0, k1 = chunk_range(chunk, located, CHUNKS)
+        for k in range(k0, k1):
+            i = order[k]
+            first = strand_offset[strand[i]]
+            end = first + strand_count[strand[i]]
+            # A and grad A, B and grad B (per unit cell), N = sum K S_j, U = sum K S_j u_j.
+            a0 = ax = ay = az = 0.0
+            b0 = bx = by = bz = 0.0
+            n0 = ux = uy = uz = 0.0
+            dx0, dx1, dx2 = _spline_slopes(weights, i, 0)
+            dy0, dy1, dy2 = _spline_slopes(weights, i, 1)
+            dz0, dz1, dz2 = _spline_slopes(weights, i, 2)
+            slope_x = (dx0, dx1, dx2)
+            slope_y = (dy0, dy1, dy2)
+            slope_z = (dz0, dz1, dz2)
+            cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
+            for p in range(3):
+                wp = weights[i, 0, p]
+                dp = slope_x[p]
+                for q in range(3):
+                    wq = weights[i, 1, q]
+                    dq = slope_y[q]
+                    # The z row first: its weights and slopes on each channel.
+                    row = np.uint64((((cx + p) * ny + cy + q) * nz + cz) * channels)
+                    za = zda = zb = zdb = zn = zux = zuy = zuz = 0.0
+                    for r in range(3):
+                        cell = row + np.uint64(r * channels)
+                        wr = weights[i, 2, r]
+                        dr = slope_z[r]
+                        v = field[cell + RHO]
+                        za += wr * v
+                        zda += dr * v
+                        v = field[cell + SAT_RHO]
+                        zb += wr * v
+                        zdb += dr * v
+                        zn += wr * field[cell + SAT]
+                        zux += wr * field[cell + SAT_UX]
+                        zuy += wr * field[cell + SAT_UY]
+                        zuz += wr * field[cell + SAT_UZ]
+                    w = wp * wq
+                    a0 += w * za
+                    ax += dp * wq * za
+                    ay += wp * dq * za
+                    az += w * zda
+                    b0 += w * zb
+                    bx += dp * wq * zb
+                    by += wp * dq * zb
+                    bz += w * zdb
+                    n0 += w * zn
+                    ux += w * zux
+                    uy += w * zuy
+                    uz += w * zuz
+            for j in range(max(first, i - grid_window), min(end, i + grid_window + 1)):
+                if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
+                        or abs(base[j, 2] - cz) > 2 or not inside[j]):
+                    continue                  # the stencils do not meet
+                kx, sx = _axis_overlap(base, weights, padded, i, j, 0)   # the own strand's
+                ky, sy = _axis_overlap(base, weights, padded, i, j, 1)   # share, exactly
+                kz, sz = _axis_overlap(base, weights, padded, i, j, 2)
+                k = kx * ky * kz
+                gx = sx * ky * kz
+                gy = kx * sy * kz
+                gz = kx * ky * sz
+                v = values[j, RHO]
+                a0 -= k * v
+                ax -= gx * v
+                ay -= gy * v
+                az -= gz * v
+                v = values[j, SAT_RHO]
+                b0 -= k * v
+                bx -= gx * v
+                by -= gy * v
+                bz -= gz * v
+                n0 -= k * values[j, SAT]
+                ux -= k * values[j, SAT_UX]
+                uy -= k * values[j, SAT_UY]
+                uz -= k * values[j, SAT_UZ]
+            rho_i = values[i, RHO]
+            s_i = values[i, SAT]
+            # The pull fades as the other strands around i approach close packing (where the
+            # pair kernel's pull is 0: at contact); ``a0 / rho_i`` counts them in units of K.
+            fade = 1.0 - a0 / (rho_i * packed) if rho_i > 0.0 else 0.0
+            fade = min(1.0, max(0.0, fade))
+            half = strength * fade * inv_cell          # slopes per unit cell -> per metre
+            if s_global >= 0.0:
+                half *= rho_i * s_global
+                fx = half * ax
+                fy = half * ay
+                fz = half * az
+            else:
+                half *= 0.5 * rho_i
+                fx = half * (s_i * ax + bx)
+                fy = half * (s_i * ay + by)
+                fz = half * (s_i * az + bz)
+            if dt > 0.0:
+                w_i = inv_mass[i]
+                stiff = 2.0 * w_i * math.sqrt(fx * fx + fy * fy + fz * fz) / secant
+                move = w_i * dt2 / (1.0 + dt2 * stiff)
+                fx *= move
+                fy *= move
+                fz *= move
+                n0 = max(n0, 0.0)
+                if w_i > 0.0 and s_i > 0.0 and drag_scale > 0.0:
+                    # values[i, SAT_U*] is S_i u_i, so S_i (U - u_i N) = S_i U - (S_i u_i) N.
+                    c_inv = drag_scale / (1.0 + drag_scale * s_i * n0)
+                    fx += c_inv * (s_i * ux - values[i, SAT_UX] * n0)
+                    fy += c_inv * (s_i * uy - values[i, SAT_UY] * n0)
+                    fz += c_inv * (s_i * uz - values[i, SAT_UZ] * n0)
+            out[i, 0] = fx
+            out[i, 1] = fy
+            out[i, 2] = fz
+
+
+def gradient_strength(code, big_r, h, cell):
+    """``k`` of ``volume_cohesion``: eq. 1's pair sum and the volume's gradient agree.
+
+    For other strands' ``rho`` varying linearly in space (``rho(y) = rho_0 + g . y`` per
+    unit volume), the pair sum ``sum_j rho_j C(r) n_ij`` is ``g (4 pi / 3) int r^3 C dr``, and
+    the gathered gradient is ``cell^3 g`` (the stencil overlap integrates to ``cell^3``).
+    Per unit of ``delta U_atten``.
+    """
+    reading = next(name for name, value in KERNELS.items() if value == code)
+    r = np.linspace(big_r, kernel_support(code, big_r, h), 4001)
+    c = cohesion_kernel(r, big_r, h, reading)
+    return 4.0 * math.pi / 3.0 * np.trapezoid(r ** 3 * c, r) / cell ** 3
+
+
+class VolumeCohesionPass(_Eq1):
+    """Eq. 1 from a splatted volume (``interactions = volume``): linear in the particles.
+
+    Every substep the particles splat eq. 1's ``rho``, ``S rho``, ``S`` and ``S u`` into a
+    head-frame volume of cells ``VOLUME_CELL`` x the kernel's support (``volume.VolumeGrid``),
+    and each gathers the pull up the gradient of the other strands' wet hair
+    (``volume_cohesion``). The reading of eq. 2 sets the strength (``gradient_strength``);
+    the shape of the pull is the volume's. The liquid bridges' drag weighs pairs by ``S_i
+    S_j`` (the pair path: by the mean), so a dry strand feels none.
+    """
+
+    method = 'volume'   # interactions
+
+    def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
+                 s_mean='pair', cell_factor=VOLUME_CELL):
+        n = state.n
+        self.grid = VolumeGrid(state, cell_factor, channels=VOLUME_CHANNELS)
+        self.values = np.zeros((n, VOLUME_CHANNELS))
+        self.delta_p = np.zeros((n, 3))
+        self.moved = np.zeros((n, 3))
+        segments = state.rest_length[state.rest_length > 0]
+        self.shortest = float(segments.min()) if segments.size else 1.0
+        self.longest_strand = int(state.strand_count.max())
+        self.d0 = state.d0
+        self.drag = 0.0
+        self.h = self.code = self.delta = self.u_atten = self.s_mean = None
+        self.configure(state, h, kernel, delta, u_atten, s_mean)
+
+    def _set_support(self):
+        self.grid.set_cell_size(self.support)
+        cell = self.grid.cell_size
+        self.strength_per_scale = gradient_strength(self.code, self.big_r, self.h, cell)
+        # Bridges: sum_j (1 - r^2 / s^2) over an even fill is (8 pi / 15) s^3 per unit of
+        # number density, sum_j K_ij is cell^3.
+        self.drag_per_rate = 8.0 * math.pi / 15.0 * self.support ** 3 / cell ** 3
+        # Close packing: strands R apart on a hexagonal lattice, particles d0 apart along
+        # them, 2 / (sqrt(3) R^2 d0) per volume, each K-sum of cell^3 per unit density.
+        self.packed = PACKED_FRACTION * 2.0 * cell ** 3 / (math.sqrt(3.0) * self.big_r ** 2
+                                                           * self.d0)
+        reach = 3.0 * math.sqrt(3.0) * cell                  # support of K along a strand
+        self.grid_window = min(self.longest_strand, math.ceil(reach / self.shortest))
+
+    def _pull(self, x, state, rho, dt, out, frame, s_global, scale):
+        n = state.n
+        g = self.grid
+        if frame is not None:
+            g.set_frame(*frame)
+        g.build(x, n)
+        np.subtract(x[:n], state.x[:n], out=self.moved[:n])
+        fill_channels(n, rho, state.saturation, self.moved, self.values)
+        g.splat(self.values)
+        drag = self.drag * dt * self.drag_per_rate if dt > 0.0 else 0.0
+        volume_cohesion(state.strand, state.strand_offset, state.strand_count, g.base,
+                        g.weights, g.padded, g.inside, g.order, g.start, g.field, g.box_dims,
+                        self.values, g.inv_cell, self.grid_window,
+                        scale * self.strength_per_scale, s_global, self.packed, self.big_r,
+                        state.inv_mass, dt, drag, out)

@@ -134,7 +134,7 @@ class DensityPass:
     uses, see the module docstring). All buffers are allocated here, none in ``run``.
     """
 
-    method = 'pairs'    # density.method
+    method = 'pairs'    # interactions
 
     def __init__(self, state, h, reference='rest'):
         self.reference = check_reference(reference)

@@ -19,7 +19,7 @@ import numpy as np
 
 from . import dftl
 from .adaptive import AdaptiveSampler
-from .cohesion import CohesionPass
+from .cohesion import CohesionPass, VolumeCohesionPass
 from .density import capped_rho, DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
@@ -32,7 +32,9 @@ from .volume import VolumePass
 from .. import parameters
 
 MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
-DENSITY_PASSES = {'pairs': DensityPass, 'volume': VolumePass}   # density.method
+# interactions: how eqs. 1 and 3 between strands are evaluated.
+DENSITY_PASSES = {'pairs': DensityPass, 'volume': VolumePass}
+COHESION_PASSES = {'pairs': CohesionPass, 'volume': VolumeCohesionPass}
 STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
@@ -70,10 +72,7 @@ class HairSimulator:
         self.water = SaturationPass(self.state)
         st = self.state
         st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
-        self.density_pass = None   # made by _apply_params, after density.method
-        self.cohesion = CohesionPass(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
-                                     delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
-                                     s_mean=p['cohesion.s_mean'])
+        self.density_pass = self.cohesion = None   # made by _apply_params (interactions)
         self.separation = StrandSeparation(st)
         self.exchange = WaterExchange(st)
         self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'],
@@ -145,13 +144,17 @@ class HairSimulator:
         self.threads = kernel_threads(p['threads'])
         self._collide = bool(self.groom.collide_with_head)
         h = p['density.alpha'] * st.d0
-        if getattr(self.density_pass, 'method', None) != p['density.method']:
-            self.density_pass = DENSITY_PASSES[p['density.method']](st, h)
+        method = p['interactions']
+        if getattr(self.density_pass, 'method', None) != method:
+            self.density_pass = DENSITY_PASSES[method](st, h)
         elif self.density_pass.h != h:
             self.density_pass.set_support(st, h)
-        self.cohesion.configure(st, h=p['cohesion.h'], kernel=p['cohesion.kernel'],
-                                delta=p['cohesion.delta'], u_atten=p['cohesion.u_atten'],
-                                s_mean=p['cohesion.s_mean'])
+        eq1 = dict(h=p['cohesion.h'], kernel=p['cohesion.kernel'], delta=p['cohesion.delta'],
+                   u_atten=p['cohesion.u_atten'], s_mean=p['cohesion.s_mean'])
+        if getattr(self.cohesion, 'method', None) != method:
+            self.cohesion = COHESION_PASSES[method](st, **eq1)
+        else:
+            self.cohesion.configure(st, **eq1)
 
     # --- the step -----------------------------------------------------------------------------
     def reset(self):
@@ -275,7 +278,8 @@ class HairSimulator:
                          p['dynamics.gravity'])
             if cohesive:
                 t0 = time.perf_counter()
-                self.cohesion.attract(st.p, st, self._rho, h, p['cohesion.drag'])
+                self.cohesion.attract(st.p, st, self._rho, h, p['cohesion.drag'],
+                                      frame=(rot, trans))
                 self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
             if separate:
                 self.separation.run(st.p, st)
@@ -373,7 +377,7 @@ def warm_up(params=None):
     needs; which ones a run calls depends only on the passes that run. A dry first step skips
     cohesion and the water exchange, and still hair skips the head collision and refinement:
     two soaked strands thick enough to touch, on a turning head, run them all, with each
-    ``density.method``, with render strands. Otherwise they would compile in the middle of a
+    ``interactions``, with render strands. Otherwise they would compile in the middle of a
     run (seconds each on a cold cache). Returns the last tiny simulator, for warming what
     reads its output.
     """
@@ -381,7 +385,7 @@ def warm_up(params=None):
         tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
                               'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
                               'wetness.initial': 1.0, 'adaptive.enabled': True,
-                              'render.strands_per_guide': 2, 'density.method': method})
+                              'render.strands_per_guide': 2, 'interactions': method})
         for k in range(4):
             angle = 0.3 * (k + 1)
             tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))

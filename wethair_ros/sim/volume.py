@@ -1,4 +1,4 @@
-"""Eq. 3 from a volume: ``density.method = volume`` (docs/method.md §5).
+"""Eq. 3 from a volume: ``interactions = volume`` (docs/method.md §5).
 
 The pair pass (``density.py``) costs particles x neighbours, which grows with the square of the
 hair per area. Here the other-strand part of eq. 3 comes from a grid instead:
@@ -24,7 +24,7 @@ strand, plus 2 cells), at most ``MAX_CELLS`` cells: allocated once per support, 
 far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
-Race-free and deterministic: the splat sorts particles by their x column (counting sort) and
+Race-free and deterministic: the splat sorts particles by cell (counting sort, x column first) and
 adds them in three phases of columns 3 apart, whose 3-column stencils never overlap; the
 gather and the own-strand terms are per particle. Threads do not change a bit of the result.
 
@@ -57,6 +57,7 @@ import numpy as np
 from numba import njit, prange
 
 from .density import check_reference, DensityPass
+from .neighbours import CHUNKS, chunk_range
 
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
 MAX_CELLS = 1 << 22          # the dense box holds at most this many cells (32 MiB)
@@ -95,43 +96,100 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                 padded[i, a, 3:6] = weights[i, a]
 
 
-@njit(cache=True)
-def sort_columns(n, base, inside, nx, start, fill, order):
-    """Counting sort of the inside particles by x column: ``order[start[c]:start[c + 1]]``.
+@njit(cache=True, parallel=True)
+def occupied_box(x, n, rot, trans, origin, inv_cell, dims, chunk_lo, chunk_hi, first, size):
+    """The cells of the lattice that the first ``n`` particles can touch: ``first``, ``size``.
 
-    ``fill`` (``nx`` long) is scratch.
+    ``origin``, ``inv_cell`` and ``dims`` define the lattice over the reachable box (head
+    frame, as in ``locate``). The box spans the occupied cells plus the stencil's margin,
+    clamped to the lattice, so a particle far away (or not finite) does not grow it beyond
+    the reachable box. ``chunk_lo``, ``chunk_hi`` (chunks, 3) are scratch.
     """
-    start[:] = 0
+    chunks = chunk_lo.shape[0]
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        for a in range(3):
+            chunk_lo[c, a] = dims[a]
+            chunk_hi[c, a] = -1
+        for i in range(k0, k1):
+            for a in range(3):
+                local = ((x[i, 0] - trans[0]) * rot[0, a] + (x[i, 1] - trans[1]) * rot[1, a]
+                         + (x[i, 2] - trans[2]) * rot[2, a])
+                u = (local - origin[a]) * inv_cell
+                if u >= 0.0 and u < dims[a]:              # also False for NaN
+                    cell = np.int64(math.floor(u))
+                    chunk_lo[c, a] = min(chunk_lo[c, a], cell)
+                    chunk_hi[c, a] = max(chunk_hi[c, a], cell)
+    for a in range(3):
+        lo = dims[a]
+        hi = np.int64(-1)
+        for c in range(chunks):
+            lo = min(lo, chunk_lo[c, a])
+            hi = max(hi, chunk_hi[c, a])
+        if hi < lo:                                       # nothing inside: an empty box
+            lo = np.int64(0)
+            hi = np.int64(0)
+        # The stencil needs a cell on either side; one more absorbs the rounding of the
+        # sub-box's origin (a particle on a cell face could fall a hair below the first).
+        first[a] = max(np.int64(0), lo - 2)
+        size[a] = min(dims[a], hi + 4) - first[a]
+
+
+@njit(cache=True)
+def sort_cells(n, base, inside, dims, start, fill, order):
+    """Counting sort of the inside particles by stencil cell, x slowest, z fastest.
+
+    The particles of cell ``c = (bx ny + by) nz + bz`` are ``order[start[c]:start[c + 1]]``;
+    those of x column ``bx`` one run from ``start[bx ny nz]``. In this order, consecutive
+    particles splat into and gather from the same cells (cache-friendly). ``start`` (at least
+    cells + 1) and ``fill`` (at least cells) are scratch.
+    """
+    ny, nz = dims[1], dims[2]
+    cells = dims[0] * ny * nz
+    start[:cells + 1] = 0
     for i in range(n):
         if inside[i]:
-            start[base[i, 0] + 1] += 1
-    for c in range(nx):
+            start[(base[i, 0] * ny + base[i, 1]) * nz + base[i, 2] + 1] += 1
+    for c in range(cells):
         start[c + 1] += start[c]
-    fill[:] = start[:nx]
+    fill[:cells] = start[:cells]
     for i in range(n):
         if inside[i]:
-            order[fill[base[i, 0]]] = i
-            fill[base[i, 0]] += 1
+            c = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
+            order[fill[c]] = i
+            fill[c] += 1
 
 
 @njit(cache=True, parallel=True)
-def splat(mass, base, weights, start, order, dims, field):
-    """Masses into ``field`` (nx, ny, nz), columns 3 apart at a time (no two threads meet)."""
-    nx = dims[0]
+def splat(values, base, weights, start, order, dims, field):
+    """Each particle's row of ``values`` (N, C) into ``field`` (nx * ny * nz * C, flat).
+
+    Columns 3 apart at a time, so no two threads write the same cell. The 3 cells of a
+    stencil's z row and their channels are contiguous: one run of ``3 C`` values.
+    """
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    channels = values.shape[1]
+    column = ny * nz * channels
+    per_x = ny * nz
     for c in prange(nx):
-        field[c] = 0.0
+        field[c * column:(c + 1) * column] = 0.0
     for phase in range(3):
         for g in prange((nx - phase + 2) // 3):
             c = phase + 3 * g
-            for k in range(start[c], start[c + 1]):
+            run = np.empty(3 * channels)      # one z row of a stencil, channels inside
+            for k in range(start[c * per_x], start[(c + 1) * per_x]):
                 i = order[k]
                 bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+                for d in range(3):
+                    for q in range(channels):
+                        run[d * channels + q] = weights[i, 2, d] * values[i, q]
                 for a in range(3):
-                    wa = mass[i] * weights[i, 0, a]
+                    wa = weights[i, 0, a]
                     for b in range(3):
                         wab = wa * weights[i, 1, b]
-                        for d in range(3):
-                            field[bx + a, by + b, bz + d] += wab * weights[i, 2, d]
+                        row = np.uint64((((bx + a) * ny + by + b) * nz + bz) * channels)
+                        for t in range(run.size):
+                            field[row + np.uint64(t)] += wab * run[t]
 
 
 @njit(cache=True, inline='always')
@@ -151,8 +209,8 @@ def stencil_overlap(base, weights, padded, i, j):
 
 
 @njit(cache=True, parallel=True)
-def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, field, scale,
-           h, own_window, grid_window, density, density_other):
+def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, field, dims,
+           scale, h, own_window, grid_window, density, density_other):
     """Per particle: the gathered field less its own strand's share, plus eq. 3 of the strand.
 
     One strand per iteration, so the pairs of a strand (each evaluated once, added to both)
@@ -160,6 +218,7 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
     ``density_other`` its share of the field before the last loop turns them into the fields.
     """
     inv_h2 = 1.0 / (h * h)
+    ny, nz = dims[1], dims[2]
     for s in prange(strand_offset.size):
         first = strand_offset[s]
         end = first + strand_count[s]
@@ -191,7 +250,8 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
                     for b in range(3):
                         wab = weights[i, 0, a] * weights[i, 1, b]
                         for d in range(3):
-                            g += wab * weights[i, 2, d] * field[bx + a, by + b, bz + d]
+                            g += wab * weights[i, 2, d] * field[((bx + a) * ny + by + b)
+                                                                * nz + bz + d]
             other = scale * (g - density_other[i])
             if not other > 0.0:                      # rounding below 0; outside the box
                 other = 0.0
@@ -200,15 +260,18 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
 
 
 class VolumeGrid:
-    """The dense head-frame grid and each particle's stencil; ``build`` locates, ``splat`` fills.
+    """A dense head-frame lattice and each particle's stencil; ``build`` locates, ``splat`` fills.
 
-    Stands where ``DensityPass`` has its spatial hash: the simulator builds it as the
-    neighbour stage.
+    The lattice covers the box the hair can reach (cells of ``cell_factor * h``); each
+    ``build`` works in the sub-box of cells the particles occupy, so a step zeroes, fills and
+    touches only the memory of the hair's current extent. ``channels`` values per cell. Stands
+    where ``DensityPass`` has its spatial hash: the simulator builds it as the neighbour stage.
     """
 
-    def __init__(self, state, cell_factor=CELL_FACTOR):
+    def __init__(self, state, cell_factor=CELL_FACTOR, channels=1):
         n = state.n
         self.cell_factor = float(cell_factor)
+        self.channels = int(channels)
         self.base = np.zeros((n, 3), dtype=np.int64)
         self.weights = np.zeros((n, 3, 3))
         self.padded = np.zeros((n, 3, 9))
@@ -216,6 +279,11 @@ class VolumeGrid:
         self.order = np.zeros(n, dtype=np.int64)
         self.rot = np.eye(3)
         self.trans = np.zeros(3)
+        self.box_first = np.zeros(3, dtype=np.int64)
+        self.box_dims = np.ones(3, dtype=np.int64)
+        self.box_origin = np.zeros(3)
+        self._chunk_lo = np.zeros((CHUNKS, 3), dtype=np.int64)
+        self._chunk_hi = np.zeros((CHUNKS, 3), dtype=np.int64)
         roots = state.rest_local[state.strand_offset]
         self.reach = float(max(state.rest_length[o + 1:o + c].sum()
                                for o, c in zip(state.strand_offset, state.strand_count)))
@@ -226,19 +294,31 @@ class VolumeGrid:
         self.n = 0
 
     def set_cell_size(self, h):
-        """Cells of ``cell_factor * h`` over the reachable box (allocates: per support)."""
+        """Cells of ``cell_factor * h`` over the reachable box (allocates: per support).
+
+        The buffer is reserved for the whole box; the pages of cells never occupied are never
+        touched, so they cost no memory.
+        """
         cell = self.cell_factor * float(h)
         extent = self.hi - self.lo + 2 * MARGIN_CELLS * cell
-        while np.prod(np.ceil(extent / cell)) > MAX_CELLS:   # far-reaching grooms: clip
-            extent *= 0.9
+        while np.prod(np.ceil(extent / cell)) * self.channels > MAX_CELLS:   # far-reaching
+            extent *= 0.9                                                    # grooms: clip
         centre = 0.5 * (self.lo + self.hi)
         self.dims = np.ceil(extent / cell).astype(np.int64)
         self.origin = centre - 0.5 * self.dims * cell
         self.cell_size = cell
         self.inv_cell = 1.0 / cell
-        self.field = np.zeros(tuple(self.dims))
-        self.start = np.zeros(self.dims[0] + 1, dtype=np.int64)
-        self.fill = np.zeros(self.dims[0], dtype=np.int64)
+        self._buffer = np.zeros(int(np.prod(self.dims)) * self.channels)
+        cells = int(np.prod(self.dims))
+        self.start = np.zeros(cells + 1, dtype=np.int64)
+        self.fill = np.zeros(cells, dtype=np.int64)
+        self._set_box(np.zeros(3, dtype=np.int64), self.dims)
+
+    def _set_box(self, first, dims):
+        self.box_first[:] = first
+        self.box_dims[:] = dims
+        self.box_origin[:] = self.origin + self.box_first * self.cell_size
+        self.field = self._buffer[:int(np.prod(self.box_dims)) * self.channels]
 
     def set_frame(self, rot, trans):
         """Head pose (rotation head -> world, position): the grid moves with it."""
@@ -248,16 +328,19 @@ class VolumeGrid:
     def build(self, x, n=None):
         """Stencils of the first ``n`` rows of ``x`` and their sort by column (no allocation)."""
         n = x.shape[0] if n is None else int(n)
-        locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
-               self.weights, self.padded, self.inside)
-        sort_columns(n, self.base, self.inside, self.dims[0], self.start, self.fill,
-                     self.order)
+        occupied_box(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims,
+                     self._chunk_lo, self._chunk_hi, self.box_first, self.box_dims)
+        self._set_box(self.box_first, self.box_dims)
+        locate(x, n, self.rot, self.trans, self.box_origin, self.inv_cell, self.box_dims,
+               self.base, self.weights, self.padded, self.inside)
+        sort_cells(n, self.base, self.inside, self.box_dims, self.start, self.fill, self.order)
         self.x = x
         self.n = n
 
-    def splat(self, mass):
-        """Masses of the built particles into ``field``."""
-        splat(mass, self.base, self.weights, self.start, self.order, self.dims, self.field)
+    def splat(self, values):
+        """Rows of ``values`` (N, channels) of the built particles into ``field``."""
+        splat(values, self.base, self.weights, self.start, self.order, self.box_dims,
+              self.field)
 
 
 class VolumePass(DensityPass):
@@ -267,7 +350,7 @@ class VolumePass(DensityPass):
     rest as with the pair pass.
     """
 
-    method = 'volume'   # density.method
+    method = 'volume'   # interactions
 
     def __init__(self, state, h, reference='rest', cell_factor=CELL_FACTOR):
         self.state = state
@@ -275,6 +358,7 @@ class VolumePass(DensityPass):
         self.grid = VolumeGrid(state, cell_factor)
         self.rho_cohesion = state.rho_cohesion   # the state's (read by the next step's eq. 1)
         self.kernel_sum = np.zeros(state.n)
+        self.mass_column = np.zeros((state.n, 1))   # the splat's one channel
         segments = state.rest_length[state.rest_length > 0]
         self.shortest = float(segments.min()) if segments.size else 1.0
         self.longest_strand = int(state.strand_count.max())
@@ -294,10 +378,11 @@ class VolumePass(DensityPass):
 
     def _evaluate(self, n, mass, strand, grid, density, density_other):
         st = self.state
-        grid.splat(mass)
+        self.mass_column[:n, 0] = mass[:n]
+        grid.splat(self.mass_column)
         gather(grid.x, mass, st.strand_offset, st.strand_count, grid.base, grid.weights,
-               grid.padded, grid.inside, grid.field, self.scale, self.h, self.own_window,
-               self.grid_window, density, density_other)
+               grid.padded, grid.inside, grid.field, grid.box_dims, self.scale, self.h,
+               self.own_window, self.grid_window, density, density_other)
 
     def run(self, state, grid=None):
         """Locate ``state.x`` in the grid (unless ``grid`` is built on it) and evaluate."""
