@@ -447,8 +447,9 @@ class CohesionPass(_Eq1):
 
 
 # --- eq. 1 from a volume (interactions = volume) --------------------------------------------
-# Channels of the cohesion volume: eq. 1's rho, S rho, and for the bridges' drag S and S u.
-RHO, SAT_RHO, SAT, SAT_UX, SAT_UY, SAT_UZ = range(6)
+# Channels of the cohesion volume: eq. 1's rho, S rho, and for the bridges' drag sqrt(S) and
+# sqrt(S) u (a pair's drag weighs sqrt(S_i S_j): S for equal saturations, as the pair mean).
+RHO, SAT_RHO, WET, WET_UX, WET_UY, WET_UZ = range(6)
 VOLUME_CHANNELS = 6
 VOLUME_CELL = 0.45        # cells of VOLUME_CELL x eq. 1's support, chosen by measurement
 # The pull fades to 0 where the other strands' hair reaches this fraction of close packing
@@ -458,15 +459,16 @@ PACKED_FRACTION = 0.25
 
 @njit(cache=True, parallel=True)
 def fill_channels(n, rho, saturation, moved, values):
-    """Each particle's row of the cohesion volume (see ``RHO .. SAT_UZ``)."""
+    """Each particle's row of the cohesion volume (see ``RHO .. WET_UZ``)."""
     for i in prange(n):
         s = saturation[i]
         values[i, RHO] = rho[i]
         values[i, SAT_RHO] = s * rho[i]
-        values[i, SAT] = s
-        values[i, SAT_UX] = s * moved[i, 0]
-        values[i, SAT_UY] = s * moved[i, 1]
-        values[i, SAT_UZ] = s * moved[i, 2]
+        wet = math.sqrt(s)
+        values[i, WET] = wet
+        values[i, WET_UX] = wet * moved[i, 0]
+        values[i, WET_UY] = wet * moved[i, 1]
+        values[i, WET_UZ] = wet * moved[i, 2]
 
 
 @njit(cache=True, inline='always')
@@ -497,8 +499,8 @@ def _axis_overlap(base, weights, padded, i, j, a):
 
 @njit(cache=True, parallel=True, error_model='numpy')
 def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
-                    start, field, dims, values, inv_cell, grid_window, strength, s_global,
-                    packed, secant, inv_mass, dt, drag_scale, out):
+                    start, field, dims, values, saturation, inv_cell, grid_window, strength,
+                    s_global, packed, secant, inv_mass, dt, drag_scale, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -510,11 +512,11 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
     0``: ``out[i] = F_i``. ``dt > 0``: the implicit diagonal step of ``cohesion_pass`` with a
     secant stiffness ``K_i = 2 w_i |F_i| / secant`` (the volume cannot see the gap to contact;
     it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep),
-    then the bridges' drag: with ``c_ij = drag_scale S_i S_j K_ij``, ``G = sum_j c_ij (u_j -
-    u_i)`` and ``C = sum_j c_ij`` from the ``S`` and ``S u`` channels, the move toward the
-    neighbours' by ``G / (1 + C)``. Outside the volume: nothing. Particles are visited in the
-    grid's cell order (``order``, ``start``: see ``volume.sort_cells``), so consecutive ones
-    read the same cells.
+    then the bridges' drag: with ``c_ij = drag_scale sqrt(S_i S_j) K_ij``, ``G = sum_j c_ij
+    (u_j - u_i)`` and ``C = sum_j c_ij`` from the ``sqrt(S)`` and ``sqrt(S) u`` channels, the
+    move toward the neighbours' by ``G / (1 + C)``. Outside the volume: nothing. Particles
+    are visited in the grid's cell order (``order``, ``start``: see ``volume.sort_cells``), so
+    consecutive ones read the same cells.
     """
     dt2 = dt * dt
     ny, nz = dims[1], dims[2]
@@ -531,7 +533,7 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
             i = order[k]
             first = strand_offset[strand[i]]
             end = first + strand_count[strand[i]]
-            # A and grad A, B and grad B (per unit cell), N = sum K S_j, U = sum K S_j u_j.
+            # A and grad A, B and grad B (per unit cell), N = sum K q_j, U = sum K q_j u_j.
             a0 = ax = ay = az = 0.0
             b0 = bx = by = bz = 0.0
             n0 = ux = uy = uz = 0.0
@@ -561,10 +563,10 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                         v = field[cell + SAT_RHO]
                         zb += wr * v
                         zdb += dr * v
-                        zn += wr * field[cell + SAT]
-                        zux += wr * field[cell + SAT_UX]
-                        zuy += wr * field[cell + SAT_UY]
-                        zuz += wr * field[cell + SAT_UZ]
+                        zn += wr * field[cell + WET]
+                        zux += wr * field[cell + WET_UX]
+                        zuy += wr * field[cell + WET_UY]
+                        zuz += wr * field[cell + WET_UZ]
                     w = wp * wq
                     a0 += w * za
                     ax += dp * wq * za
@@ -599,12 +601,12 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                 bx -= gx * v
                 by -= gy * v
                 bz -= gz * v
-                n0 -= k * values[j, SAT]
-                ux -= k * values[j, SAT_UX]
-                uy -= k * values[j, SAT_UY]
-                uz -= k * values[j, SAT_UZ]
+                n0 -= k * values[j, WET]
+                ux -= k * values[j, WET_UX]
+                uy -= k * values[j, WET_UY]
+                uz -= k * values[j, WET_UZ]
             rho_i = values[i, RHO]
-            s_i = values[i, SAT]
+            s_i = saturation[i]
             # The pull fades as the other strands around i approach close packing (where the
             # pair kernel's pull is 0: at contact); ``a0 / rho_i`` counts them in units of K.
             fade = 1.0 - a0 / (rho_i * packed) if rho_i > 0.0 else 0.0
@@ -628,12 +630,14 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                 fy *= move
                 fz *= move
                 n0 = max(n0, 0.0)
-                if w_i > 0.0 and s_i > 0.0 and drag_scale > 0.0:
-                    # values[i, SAT_U*] is S_i u_i, so S_i (U - u_i N) = S_i U - (S_i u_i) N.
-                    c_inv = drag_scale / (1.0 + drag_scale * s_i * n0)
-                    fx += c_inv * (s_i * ux - values[i, SAT_UX] * n0)
-                    fy += c_inv * (s_i * uy - values[i, SAT_UY] * n0)
-                    fz += c_inv * (s_i * uz - values[i, SAT_UZ] * n0)
+                wet = values[i, WET]
+                if w_i > 0.0 and wet > 0.0 and drag_scale > 0.0:
+                    # values[i, WET_U*] is q_i u_i (q = sqrt(S)): q_i (U - u_i N) = q_i U -
+                    # (q_i u_i) N.
+                    c_inv = drag_scale / (1.0 + drag_scale * wet * n0)
+                    fx += c_inv * (wet * ux - values[i, WET_UX] * n0)
+                    fy += c_inv * (wet * uy - values[i, WET_UY] * n0)
+                    fz += c_inv * (wet * uz - values[i, WET_UZ] * n0)
             out[i, 0] = fx
             out[i, 1] = fy
             out[i, 2] = fz
@@ -656,12 +660,13 @@ def gradient_strength(code, big_r, h, cell):
 class VolumeCohesionPass(_Eq1):
     """Eq. 1 from a splatted volume (``interactions = volume``): linear in the particles.
 
-    Every substep the particles splat eq. 1's ``rho``, ``S rho``, ``S`` and ``S u`` into a
-    head-frame volume of cells ``VOLUME_CELL`` x the kernel's support (``volume.VolumeGrid``),
-    and each gathers the pull up the gradient of the other strands' wet hair
-    (``volume_cohesion``). The reading of eq. 2 sets the strength (``gradient_strength``);
-    the shape of the pull is the volume's. The liquid bridges' drag weighs pairs by ``S_i
-    S_j`` (the pair path: by the mean), so a dry strand feels none.
+    Every substep the particles splat eq. 1's ``rho`` and ``S rho`` (and ``sqrt(S)`` and
+    ``sqrt(S) u`` for the bridges' drag) into a head-frame volume of cells ``VOLUME_CELL`` x
+    the kernel's support (``volume.VolumeGrid``), and each gathers the pull up the gradient of
+    the other strands' wet hair (``volume_cohesion``). The reading of eq. 2 sets the strength
+    (``gradient_strength``); the shape of the pull is the volume's. The liquid bridges' drag
+    weighs pairs by ``sqrt(S_i S_j)`` (the pair path: by the mean; alike for equal
+    saturations), so a dry strand feels none.
     """
 
     method = 'volume'   # interactions
@@ -707,6 +712,6 @@ class VolumeCohesionPass(_Eq1):
         drag = self.drag * dt * self.drag_per_rate if dt > 0.0 else 0.0
         volume_cohesion(state.strand, state.strand_offset, state.strand_count, g.base,
                         g.weights, g.padded, g.inside, g.order, g.start, g.field, g.box_dims,
-                        self.values, g.inv_cell, self.grid_window,
+                        self.values, state.saturation, g.inv_cell, self.grid_window,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
                         state.inv_mass, dt, drag, out)
