@@ -105,10 +105,13 @@ def test_targets_pass_and_fail_on_the_issue_limits():
              'messages_ms': {'point_cloud': 1.0, 'marker_array': 4.0},
              'ratios': {'numpy': 30.0, 'naive_numba': 4.0}}
     big = {'name': 'scalp_4000x32'}
+    volume = {'name': 'scalp_1000x32_volume', 'step_ms_median': 20.0}
+    moonshot = {'name': 'scalp_10000x16_volume', 'step_ms_median': 30.0}
     node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 59.5,
             'rss_mb_max': 420.0, 'warm_first_message_s': None}
-    report = {'scenes': [scene, big], 'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0},
-              'node': node}
+    report = {'scenes': [scene, big, volume, moonshot],
+              'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0,
+                          'scalp_4000x32_volume / scalp_1000x32_volume': 4.6}, 'node': node}
     result = {t['target']: t['ok'] for t in bench.check_targets(report)}
     assert result == {
         'step at 1000x32, median ms <= 16.7': True,
@@ -117,7 +120,10 @@ def test_targets_pass_and_fail_on_the_issue_limits():
         'MarkerArray at 1000x32, median ms <= 3': False,
         'NumPy baseline / step at 1000x32 >= 20': True,
         'naive numba / step at 1000x32 >= 5': False,
-        'step 4000x32 / step 1000x32 <= 4.5': True,
+        'step at 1000x32 (volume), median ms <= 16.7': False,
+        'step scalp_4000x32 / scalp_1000x32 <= 4.5': True,
+        'step scalp_4000x32_volume / scalp_1000x32_volume <= 4.5': False,
+        '10000x16 (volume): steps/s >= 30 (moonshot)': True,
         'node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59': True,
         'node RSS, max MB <= 400': False,
         'node first message, warm cache, s <= 5': False,      # measured nothing: fails

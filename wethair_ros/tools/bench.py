@@ -79,7 +79,19 @@ SCENES = {
     'scalp_500x16': (scalp(500, 16), 'shake'),
     'scalp_1000x32': ({**scalp(1000, 32), 'render.strands_per_guide': 20}, 'shake'),
     'scalp_4000x32': (scalp(4000, 32), 'shake'),
+    # The same hair per area on a head of twice the radius.
+    'scalp_4000x32_wide': ({**scalp(4000, 32), 'head.radius': 0.2}, 'shake'),
+    # interactions = volume (eqs. 1 and 3 between strands from a splatted volume).
+    'scalp_1000x32_volume': ({**scalp(1000, 32), 'interactions': 'volume'}, 'shake'),
+    'scalp_4000x32_volume': ({**scalp(4000, 32), 'interactions': 'volume'}, 'shake'),
+    'scalp_4000x32_wide_volume': ({**scalp(4000, 32), 'head.radius': 0.2,
+                                   'interactions': 'volume'}, 'shake'),
+    'scalp_10000x16_volume': ({**scalp(10000, 16), 'interactions': 'volume'}, 'shake'),
 }
+# Step time ratios the targets bound: (numerator, denominator) scenes.
+SCALING = (('scalp_4000x32', 'scalp_1000x32'), ('scalp_4000x32_wide', 'scalp_1000x32'),
+           ('scalp_4000x32_volume', 'scalp_1000x32_volume'),
+           ('scalp_4000x32_wide_volume', 'scalp_1000x32_volume'))
 QUICK_SCENES = {
     'two_strands': SCENES['two_strands'],
     'scalp_100x16': (scalp(100, 16), 'shake'),
@@ -713,9 +725,15 @@ def check_targets(report):
     if mid and mid.get('render_strands'):
         add(f"render strands at 1000x32 ({mid['render_strands']:,} x 32), median ms <= 3",
             mid['render_ms_median'], 3.0)
-    scaling = report.get('scaling', {}).get('scalp_4000x32 / scalp_1000x32')
-    if scaling is not None:
-        add('step 4000x32 / step 1000x32 <= 4.5', scaling, 4.5)
+    volume = scenes.get('scalp_1000x32_volume')
+    if volume:
+        add('step at 1000x32 (volume), median ms <= 16.7', volume['step_ms_median'], 16.7)
+    for ratio, value in report.get('scaling', {}).items():
+        add(f'step {ratio} <= 4.5', value, 4.5)
+    big = scenes.get('scalp_10000x16_volume')
+    if big:
+        add('10000x16 (volume): steps/s >= 30 (moonshot)', 1e3 / big['step_ms_median'], 30.0,
+            at_most=False)
     node = report.get('node')
     if node and (node['strands'], node['particles_per_strand']) == (1000, 32):
         add('node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59',
@@ -972,13 +990,15 @@ def run(args, command='python -m wethair_ros.tools.bench'):
     with tempfile.TemporaryDirectory(prefix='wethair_bench_') as tmpdir:
         if not args.node_only:
             for name, (params, motion) in pick_scenes(args).items():
+                # The baselines are the pair path's physics: compared with that path only.
+                pairs = params.get('interactions', 'pairs') == 'pairs'
+                baselines_too = pairs and not args.no_baselines
                 report['scenes'].append(run_scene(name, params, motion, settings, tmpdir,
-                                                  not args.no_baselines))
+                                                  baselines_too))
             by_name = {s['name']: s for s in report['scenes']}
-            if 'scalp_4000x32' in by_name and 'scalp_1000x32' in by_name:
-                report['scaling'] = {'scalp_4000x32 / scalp_1000x32':
-                                     by_name['scalp_4000x32']['step_ms_median']
-                                     / by_name['scalp_1000x32']['step_ms_median']}
+            report['scaling'] = {f'{a} / {b}': by_name[a]['step_ms_median']
+                                 / by_name[b]['step_ms_median']
+                                 for a, b in SCALING if a in by_name and b in by_name}
             if not args.no_adaptive:
                 report['adaptive_vs_uniform'] = adaptive_vs_uniform(settings)
         if not args.no_node:
