@@ -497,7 +497,7 @@ def _axis_overlap(base, weights, padded, i, j, a):
             d0 * p0 + d1 * p1 + d2 * p2)
 
 
-@njit(cache=True, parallel=True, error_model='numpy')
+@njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
 def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
                     start, field, dims, values, saturation, inv_cell, grid_window, strength,
                     s_global, packed, secant, inv_mass, dt, drag_scale, out):

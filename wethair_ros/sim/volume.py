@@ -57,7 +57,7 @@ import numpy as np
 from numba import njit, prange
 
 from .density import check_reference, DensityPass
-from .neighbours import CHUNKS, chunk_range
+from .neighbours import CHUNKS, chunk_range, FASTMATH
 
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
 MAX_CELLS = 1 << 22          # the dense box holds at most this many cells (32 MiB)
@@ -160,7 +160,7 @@ def sort_cells(n, base, inside, dims, start, fill, order):
             fill[c] += 1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
 def splat(values, base, weights, start, order, dims, field):
     """Each particle's row of ``values`` (N, C) into ``field`` (nx * ny * nz * C, flat).
 

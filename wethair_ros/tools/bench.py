@@ -82,7 +82,8 @@ SCENES = {
     # The same hair per area on a head of twice the radius.
     'scalp_4000x32_wide': ({**scalp(4000, 32), 'head.radius': 0.2}, 'shake'),
     # interactions = volume (eqs. 1 and 3 between strands from a splatted volume).
-    'scalp_1000x32_volume': ({**scalp(1000, 32), 'interactions': 'volume'}, 'shake'),
+    'scalp_1000x32_volume': ({**scalp(1000, 32), 'render.strands_per_guide': 20,
+                              'interactions': 'volume'}, 'shake'),
     'scalp_4000x32_volume': ({**scalp(4000, 32), 'interactions': 'volume'}, 'shake'),
     'scalp_4000x32_wide_volume': ({**scalp(4000, 32), 'head.radius': 0.2,
                                    'interactions': 'volume'}, 'shake'),
