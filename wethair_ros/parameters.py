@@ -1,8 +1,8 @@
 """Every parameter of the node, declared once.
 
-This table is the single source for the ROS parameter declarations (``node.py``), the simulator
-configuration (``sim.config.SimConfig.from_params``), ``config/wethair.yaml`` and the README's
-parameter table (a test keeps them in agreement). It imports no ROS.
+This table is the single source for the ROS parameter declarations (``node.py``), the simulator's
+configuration (``HairSimulator`` validates its flat dict against it), ``config/wethair.yaml`` and
+the README's parameter table (a test keeps them in agreement). It imports no ROS.
 """
 
 from dataclasses import dataclass

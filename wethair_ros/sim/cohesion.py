@@ -54,6 +54,10 @@ printed normalisation ``32 / h^9`` (no pi), i.e. ``32 / h^3 * a(q / h)``:
   which is exactly where the minimum distance holds particles, so the force flickers between
   0 and its maximum. Available, not recommended.
 
+Two paths (``interactions``): ``CohesionPass`` sums eq. 1 over the pairs, term by term (the
+reference); ``VolumeCohesionPass`` takes it from a splatted volume, linear in the hair, as the
+gradient of the other strands' wet hair (``volume_cohesion``; docs/physics.md).
+
 Eq. 3 (``density``) visits each pair once, from the particle first in the grid's sorted order,
 and adds the term to both particles, into one accumulator row per slice (``neighbours.SLICES``)
 so that threads never write the same memory. Eq. 1 evaluates each pair from both sides, every

@@ -89,6 +89,7 @@ SCENES = {
                                    'interactions': 'volume'}, 'shake'),
     'scalp_10000x16_volume': ({**scalp(10000, 16), 'interactions': 'volume'}, 'shake'),
 }
+NO_BASELINES = {name for name in SCENES if name.endswith(('_wide', '_volume'))}
 # Step time ratios the targets bound: (numerator, denominator) scenes.
 SCALING = (('scalp_4000x32', 'scalp_1000x32'), ('scalp_4000x32_wide', 'scalp_1000x32'),
            ('scalp_4000x32_volume', 'scalp_1000x32_volume'),
@@ -593,9 +594,9 @@ def _rate(times, t0, t1):
 
 
 def warm_numba_cache():
-    """Compile (or load) the kernels of the node's step here, so that its cache is warm."""
-    sim = HairSimulator(scalp(20, 8))
-    advance(sim, make_motion('shake'), 2)
+    """Compile (or load) here every kernel the node warms at its start: its cache is warm."""
+    from ..node import warm_up   # ROS only where the node is measured
+    warm_up()
 
 
 def _start_player(probe, domain_id, tmpdir):
@@ -991,9 +992,9 @@ def run(args, command='python -m wethair_ros.tools.bench'):
     with tempfile.TemporaryDirectory(prefix='wethair_bench_') as tmpdir:
         if not args.node_only:
             for name, (params, motion) in pick_scenes(args).items():
-                # The baselines are the pair path's physics: compared with that path only.
-                pairs = params.get('interactions', 'pairs') == 'pairs'
-                baselines_too = pairs and not args.no_baselines
+                # The baselines are the pair path's physics: compared with that path only,
+                # on the scenes of the head radius they were measured on.
+                baselines_too = not args.no_baselines and name not in NO_BASELINES
                 report['scenes'].append(run_scene(name, params, motion, settings, tmpdir,
                                                   baselines_too))
             by_name = {s['name']: s for s in report['scenes']}
