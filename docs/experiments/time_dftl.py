@@ -2,7 +2,7 @@
 
 The number asked for by the simulator core: ``dftl`` stage of ``HairSimulator.stage_ms`` with
 ``collision.strands`` false, 2 substeps, after 60 warm-up steps, median over 300 steps.
-Run: ``.venv/bin/python docs/experiments/time_dftl.py``
+Run: ``.venv/bin/python docs/experiments/time_dftl.py [THREADS]`` (default: all)
 """
 
 import pathlib
@@ -19,7 +19,8 @@ from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 def main():
     """Warm up, time, print."""
     sim = HairSimulator({'groom.strands': 1000, 'groom.particles_per_strand': 32,
-                         'collision.strands': False, 'adaptive.enabled': False})
+                         'collision.strands': False, 'adaptive.enabled': False,
+                         'threads': int(sys.argv[1]) if len(sys.argv) > 1 else 0})
     for k in range(60):
         sim.set_head_pose(*vigorous_pose((k + 1) / 60))
         sim.step(1 / 60)
