@@ -92,7 +92,7 @@
     # a particle faster than this resets its strand (fault guard) [m/s] range 0.1 .. 10000
     dynamics.max_speed: 50.0
 
-    # hair-hair terms (eqs. 1 and 3 between strands) by exact pair sums, or from a splatted volume (linear in the hair, a few % off; docs/physics.md) one of pairs | volume
+    # hair-hair terms (eqs. 1 and 3 between strands) by exact pair sums, or from a splatted volume (linear in the hair; density a few % off, the pull of eq. 1 about 0.8 of the sum; docs/physics.md) one of pairs | volume
     interactions: "pairs"
 
     # density support alpha * d0 (eq. 3) range 0.5 .. 16

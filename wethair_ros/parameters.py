@@ -153,8 +153,8 @@ PARAMETERS = (
       (0.1, 1e4), unit='m/s'),
     # --- density, cohesion -----------------------------------------------------------------
     P('interactions', 'pairs', 'hair-hair terms (eqs. 1 and 3 between strands) by exact pair '
-      'sums, or from a splatted volume (linear in the hair, a few % off; docs/physics.md)',
-      choices=('pairs', 'volume')),
+      'sums, or from a splatted volume (linear in the hair; density a few % off, the pull of '
+      'eq. 1 about 0.8 of the sum; docs/physics.md)', choices=('pairs', 'volume')),
     P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
     P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
     P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
