@@ -70,7 +70,7 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import CHUNKS, FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
-from .volume import VolumeGrid
+from .volume import axis_overlap, spline_slopes, VolumeGrid
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -348,6 +348,13 @@ def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs,
 class _Eq1:
     """Eq. 1's parameters and the two ways the simulator uses it (both paths share them)."""
 
+    def __init__(self, state, h, kernel, delta, u_atten, s_mean):
+        self.delta_p = np.zeros((state.n, 3))   # the displacement of ``attract``
+        self.moved = np.zeros((state.n, 3))     # displacement in the substep so far (drag)
+        self.drag = 0.0
+        self.h = self.kernel = self.code = self.delta = self.u_atten = self.s_mean = None
+        self.configure(state, h, kernel, delta, u_atten, s_mean)
+
     def configure(self, state, h=None, kernel=None, delta=None, u_atten=None, s_mean=None):
         """Change parameters (``None`` keeps the current value)."""
         if kernel is not None:
@@ -418,14 +425,10 @@ class CohesionPass(_Eq1):
         self.s_sat = np.zeros(n)
         self.s_rho = np.zeros(n)
         self.s_w = np.zeros(n)
-        self.delta_p = np.zeros((n, 3))
-        self.moved = np.zeros((n, 3))         # displacement in the substep so far (drag)
         self.su = np.zeros(n)
         self.sv = np.zeros(n)
         self.sw = np.zeros(n)
-        self.drag = 0.0
-        self.h = self.code = self.delta = self.u_atten = self.s_mean = None
-        self.configure(state, h, kernel, delta, u_atten, s_mean)
+        super().__init__(state, h, kernel, delta, u_atten, s_mean)
 
     def _set_support(self):
         self.grid.set_cell_size(self.support)
@@ -475,35 +478,9 @@ def fill_channels(n, rho, saturation, moved, values):
         values[i, WET_UZ] = wet * moved[i, 2]
 
 
-@njit(cache=True, inline='always')
-def _spline_slopes(weights, i, a):
-    """Slopes (per unit cell) of particle ``i``'s weights on axis ``a``.
-
-    For the quadratic B-spline ``w = (0.5 (0.5 - f)^2, 0.75 - f^2, 0.5 (0.5 + f)^2)``, ``f =
-    w_2 - w_0``.
-    """
-    f = weights[i, a, 2] - weights[i, a, 0]
-    return f - 0.5, -2.0 * f, 0.5 + f
-
-
-@njit(cache=True, inline='always')
-def _axis_overlap(base, weights, padded, i, j, a):
-    """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)`` and the same with ``w(x_i)``'s derivatives.
-
-    Returns ``(value, slope)``, the slope per unit cell (see ``volume.stencil_overlap``).
-    """
-    o = np.uint64(3 - min(3, max(-3, base[j, a] - base[i, a])))
-    p0 = padded[j, a, o]
-    p1 = padded[j, a, o + np.uint64(1)]
-    p2 = padded[j, a, o + np.uint64(2)]
-    d0, d1, d2 = _spline_slopes(weights, i, a)
-    return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
-            d0 * p0 + d1 * p1 + d2 * p2)
-
-
 @njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
 def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
-                    start, field, dims, values, saturation, inv_cell, grid_window, strength,
+                    start, field, dims, values, saturation, inv_cell, window, strength,
                     s_global, packed, secant, inv_mass, dt, drag_scale, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
@@ -541,9 +518,9 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
             a0 = ax = ay = az = 0.0
             b0 = bx = by = bz = 0.0
             n0 = ux = uy = uz = 0.0
-            dx0, dx1, dx2 = _spline_slopes(weights, i, 0)
-            dy0, dy1, dy2 = _spline_slopes(weights, i, 1)
-            dz0, dz1, dz2 = _spline_slopes(weights, i, 2)
+            dx0, dx1, dx2 = spline_slopes(weights, i, 0)
+            dy0, dy1, dy2 = spline_slopes(weights, i, 1)
+            dz0, dz1, dz2 = spline_slopes(weights, i, 2)
             slope_x = (dx0, dx1, dx2)
             slope_y = (dy0, dy1, dy2)
             slope_z = (dz0, dz1, dz2)
@@ -584,13 +561,13 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                     ux += w * zux
                     uy += w * zuy
                     uz += w * zuz
-            for j in range(max(first, i - grid_window), min(end, i + grid_window + 1)):
+            for j in range(max(first, i - window), min(end, i + window + 1)):
                 if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
                         or abs(base[j, 2] - cz) > 2 or not inside[j]):
                     continue                  # the stencils do not meet
-                kx, sx = _axis_overlap(base, weights, padded, i, j, 0)   # the own strand's
-                ky, sy = _axis_overlap(base, weights, padded, i, j, 1)   # share, exactly
-                kz, sz = _axis_overlap(base, weights, padded, i, j, 2)
+                kx, sx = axis_overlap(base, weights, padded, i, j, 0)   # the own strand's
+                ky, sy = axis_overlap(base, weights, padded, i, j, 1)   # share, exactly
+                kz, sz = axis_overlap(base, weights, padded, i, j, 2)
                 k = kx * ky * kz
                 gx = sx * ky * kz
                 gy = kx * sy * kz
@@ -647,7 +624,7 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
             out[i, 2] = fz
 
 
-def gradient_strength(code, big_r, h, cell):
+def gradient_strength(reading, big_r, h, cell):
     """``k`` of ``volume_cohesion``: eq. 1's pair sum and the volume's gradient agree.
 
     For other strands' ``rho`` varying linearly in space (``rho(y) = rho_0 + g . y`` per
@@ -655,8 +632,7 @@ def gradient_strength(code, big_r, h, cell):
     the gathered gradient is ``cell^3 g`` (the stencil overlap integrates to ``cell^3``).
     Per unit of ``delta U_atten``.
     """
-    reading = next(name for name, value in KERNELS.items() if value == code)
-    r = np.linspace(big_r, kernel_support(code, big_r, h), 4001)
+    r = np.linspace(big_r, kernel_support(KERNELS[reading], big_r, h), 4001)
     c = cohesion_kernel(r, big_r, h, reading)
     return 4.0 * math.pi / 3.0 * np.trapezoid(r ** 3 * c, r) / cell ** 3
 
@@ -677,23 +653,15 @@ class VolumeCohesionPass(_Eq1):
 
     def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair', cell_factor=VOLUME_CELL):
-        n = state.n
         self.grid = VolumeGrid(state, cell_factor, channels=VOLUME_CHANNELS)
-        self.values = np.zeros((n, VOLUME_CHANNELS))
-        self.delta_p = np.zeros((n, 3))
-        self.moved = np.zeros((n, 3))
-        segments = state.rest_length[state.rest_length > 0]
-        self.shortest = float(segments.min()) if segments.size else 1.0
-        self.longest_strand = int(state.strand_count.max())
+        self.values = np.zeros((state.n, VOLUME_CHANNELS))
         self.d0 = state.d0
-        self.drag = 0.0
-        self.h = self.code = self.delta = self.u_atten = self.s_mean = None
-        self.configure(state, h, kernel, delta, u_atten, s_mean)
+        super().__init__(state, h, kernel, delta, u_atten, s_mean)
 
     def _set_support(self):
         self.grid.set_cell_size(self.support)
         cell = self.grid.cell_size
-        self.strength_per_scale = gradient_strength(self.code, self.big_r, self.h, cell)
+        self.strength_per_scale = gradient_strength(self.kernel, self.big_r, self.h, cell)
         # Bridges: sum_j (1 - r^2 / s^2) over an even fill is (8 pi / 15) s^3 per unit of
         # number density, sum_j K_ij is cell^3.
         self.drag_per_rate = 8.0 * math.pi / 15.0 * self.support ** 3 / cell ** 3
@@ -701,8 +669,6 @@ class VolumeCohesionPass(_Eq1):
         # them, 2 / (sqrt(3) R^2 d0) per volume, each K-sum of cell^3 per unit density.
         self.packed = PACKED_FRACTION * 2.0 * cell ** 3 / (math.sqrt(3.0) * self.big_r ** 2
                                                            * self.d0)
-        reach = 3.0 * math.sqrt(3.0) * cell                  # support of K along a strand
-        self.grid_window = min(self.longest_strand, math.ceil(reach / self.shortest))
 
     def _pull(self, x, state, rho, dt, out, frame, s_global, scale):
         n = state.n
@@ -716,6 +682,6 @@ class VolumeCohesionPass(_Eq1):
         drag = self.drag * dt * self.drag_per_rate if dt > 0.0 else 0.0
         volume_cohesion(state.strand, state.strand_offset, state.strand_count, g.base,
                         g.weights, g.padded, g.inside, g.order, g.start, g.field, g.box_dims,
-                        self.values, state.saturation, g.inv_cell, self.grid_window,
+                        self.values, state.saturation, g.inv_cell, g.stencil_window,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
                         state.inv_mass, dt, drag, out)

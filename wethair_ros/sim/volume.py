@@ -8,7 +8,7 @@ hair per area. Here the other-strand part of eq. 3 comes from a grid instead:
 2. every particle gathers the field with the same weights, ``G_i = sum_c w_c(x_i) M_c``, so
    particle ``j`` contributes ``m_j K(x_i, x_j)``, ``K = sum_c w_c(x_i) w_c(x_j)``;
 3. its own strand's share of ``G_i`` is taken out exactly (``K`` of the strand's particles
-   within ``+-grid_window`` indices, which covers the support of ``K`` along a strand), and
+   within ``+-stencil_window`` indices, which covers the support of ``K`` along a strand), and
    ``density_other = C (G_i - own_i)`` with ``C = (8 pi / 15) h^3 / cell^3``: ``K`` integrates
    to ``cell^3`` over space and ``W`` of eq. 3 to ``8 pi h^3 / 15``, so the estimate equals
    eq. 3 in expectation for hair spread evenly in 3D (the normalisation is analytic, no
@@ -161,11 +161,13 @@ def sort_cells(n, base, inside, dims, start, fill, order):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def splat(values, base, weights, start, order, dims, field):
+def splat(values, base, weights, start, order, dims, field, runs):
     """Each particle's row of ``values`` (N, C) into ``field`` (nx * ny * nz * C, flat).
 
     Columns 3 apart at a time, so no two threads write the same cell. The 3 cells of a
-    stencil's z row and their channels are contiguous: one run of ``3 C`` values.
+    stencil's z row and their channels are contiguous: one run of ``3 C`` values, weighted
+    once per particle into ``runs`` (a row per column of a phase, scratch) and added to the 9
+    rows (measured 5.5 against 7.3 ms at 1,000 x 32 for weighting each cell anew).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     channels = values.shape[1]
@@ -176,7 +178,7 @@ def splat(values, base, weights, start, order, dims, field):
     for phase in range(3):
         for g in prange((nx - phase + 2) // 3):
             c = phase + 3 * g
-            run = np.empty(3 * channels)      # one z row of a stencil, channels inside
+            run = runs[g]                     # one z row of a stencil, channels inside
             for k in range(start[c * per_x], start[(c + 1) * per_x]):
                 i = order[k]
                 bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
@@ -188,24 +190,44 @@ def splat(values, base, weights, start, order, dims, field):
                     for b in range(3):
                         wab = wa * weights[i, 1, b]
                         row = np.uint64((((bx + a) * ny + by + b) * nz + bz) * channels)
-                        for t in range(run.size):
+                        for t in range(3 * channels):
                             field[row + np.uint64(t)] += wab * run[t]
 
 
 @njit(cache=True, inline='always')
-def stencil_overlap(base, weights, padded, i, j):
-    """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product of three dot products.
+def spline_slopes(weights, i, a):
+    """Slopes (per unit cell) of particle ``i``'s weights on axis ``a``.
 
-    Branch-free: ``padded[j, a]`` holds ``j``'s weights at 3..5 between zeros, and the cell
-    offset is clamped to +-3, where the stencils no longer meet.
+    For the quadratic B-spline ``w = (0.5 (0.5 - f)^2, 0.75 - f^2, 0.5 (0.5 + f)^2)``, ``f =
+    w_2 - w_0``.
     """
-    k = 1.0
-    for a in range(3):
-        d = 3 - min(3, max(-3, base[j, a] - base[i, a]))
-        k *= (weights[i, a, 0] * padded[j, a, np.uint64(d)]
-              + weights[i, a, 1] * padded[j, a, np.uint64(d + 1)]
-              + weights[i, a, 2] * padded[j, a, np.uint64(d + 2)])
-    return k
+    f = weights[i, a, 2] - weights[i, a, 0]
+    return f - 0.5, -2.0 * f, 0.5 + f
+
+
+@njit(cache=True, inline='always')
+def axis_overlap(base, weights, padded, i, j, a):
+    """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)``, and the same with ``w(x_i)``'s slopes.
+
+    Returns ``(value, slope)``, the slope per unit cell. Branch-free: ``padded[j, a]`` holds
+    ``j``'s weights at 3..5 between zeros, and the cell offset is clamped to +-3, where the
+    stencils no longer meet.
+    """
+    o = np.uint64(3 - min(3, max(-3, base[j, a] - base[i, a])))
+    p0 = padded[j, a, o]
+    p1 = padded[j, a, o + np.uint64(1)]
+    p2 = padded[j, a, o + np.uint64(2)]
+    d0, d1, d2 = spline_slopes(weights, i, a)
+    return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
+            d0 * p0 + d1 * p1 + d2 * p2)
+
+
+@njit(cache=True, inline='always')
+def stencil_overlap(base, weights, padded, i, j):
+    """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product over the three axes."""
+    return (axis_overlap(base, weights, padded, i, j, 0)[0]
+            * axis_overlap(base, weights, padded, i, j, 1)[0]
+            * axis_overlap(base, weights, padded, i, j, 2)[0])
 
 
 @njit(cache=True, parallel=True)
@@ -289,6 +311,10 @@ class VolumeGrid:
                                for o, c in zip(state.strand_offset, state.strand_count)))
         self.lo = roots.min(axis=0) - self.reach
         self.hi = roots.max(axis=0) + self.reach
+        segments = state.rest_length[state.rest_length > 0]
+        self._shortest = float(segments.min()) if segments.size else 1.0
+        self._longest_strand = int(state.strand_count.max())
+        self.stencil_window = 0
         self.cell_size = 0.0
         self.x = None
         self.n = 0
@@ -308,11 +334,20 @@ class VolumeGrid:
         self.origin = centre - 0.5 * self.dims * cell
         self.cell_size = cell
         self.inv_cell = 1.0 / cell
+        # Particles of one strand whose stencils can meet: K's support is 3 sqrt(3) cells.
+        self.stencil_window = self.strand_window(3.0 * math.sqrt(3.0) * cell)
         self._buffer = np.zeros(int(np.prod(self.dims)) * self.channels)
+        # Splat scratch, a row per column of a phase; rows padded to whole cache lines (and
+        # one between) so that threads never share one.
+        self._runs = np.zeros(((self.dims[0] + 2) // 3, 8 * (3 * self.channels // 8 + 2)))
         cells = int(np.prod(self.dims))
         self.start = np.zeros(cells + 1, dtype=np.int64)
         self.fill = np.zeros(cells, dtype=np.int64)
         self._set_box(np.zeros(3, dtype=np.int64), self.dims)
+
+    def strand_window(self, length):
+        """Particles along a strand within ``length`` of one another, at most (rest shape)."""
+        return min(self._longest_strand, math.ceil(length / self._shortest))
 
     def _set_box(self, first, dims):
         self.box_first[:] = first
@@ -340,7 +375,7 @@ class VolumeGrid:
     def splat(self, values):
         """Rows of ``values`` (N, channels) of the built particles into ``field``."""
         splat(values, self.base, self.weights, self.start, self.order, self.box_dims,
-              self.field)
+              self.field, self._runs)
 
 
 class VolumePass(DensityPass):
@@ -359,18 +394,13 @@ class VolumePass(DensityPass):
         self.rho_cohesion = state.rho_cohesion   # the state's (read by the next step's eq. 1)
         self.kernel_sum = np.zeros(state.n)
         self.mass_column = np.zeros((state.n, 1))   # the splat's one channel
-        segments = state.rest_length[state.rest_length > 0]
-        self.shortest = float(segments.min()) if segments.size else 1.0
-        self.longest_strand = int(state.strand_count.max())
         self.set_support(state, h)
 
     def set_support(self, state, h):
         """Support ``h``: the scale and windows, then the grid and rest-shape normalisation."""
         cell = self.grid.cell_factor * float(h)
         self.scale = 8.0 * math.pi / 15.0 * float(h) ** 3 / cell ** 3
-        self.own_window = min(self.longest_strand, math.ceil(float(h) / self.shortest))
-        reach = 3.0 * math.sqrt(3.0) * cell                  # support of K
-        self.grid_window = min(self.longest_strand, math.ceil(reach / self.shortest))
+        self.own_window = self.grid.strand_window(float(h))
         rot, trans = self.grid.rot.copy(), self.grid.trans.copy()
         self.grid.set_frame(np.eye(3), np.zeros(3))          # the rest shape is head frame
         super().set_support(state, h)
@@ -382,7 +412,7 @@ class VolumePass(DensityPass):
         grid.splat(self.mass_column)
         gather(grid.x, mass, st.strand_offset, st.strand_count, grid.base, grid.weights,
                grid.padded, grid.inside, grid.field, grid.box_dims, self.scale, self.h,
-               self.own_window, self.grid_window, density, density_other)
+               self.own_window, grid.stencil_window, density, density_other)
 
     def run(self, state, grid=None):
         """Locate ``state.x`` in the grid (unless ``grid`` is built on it) and evaluate."""
