@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from references import neighbours_reference
-from wethair_ros.sim.neighbours import (DISJOINT_TABLE, MAX_DISJOINT_RUN, SpatialHash, cell_runs,
-                                        hash_cell, next_power_of_two)
+from wethair_ros.sim.neighbours import (DISJOINT_TABLE, MAX_DISJOINT_RUN, ContactList, SpatialHash,
+                                        cell_runs, hash_cell, next_power_of_two)
 
 
 def clouds(seed=0):
@@ -35,6 +35,35 @@ def test_same_pairs_as_brute_force(slabs, per_point):
                                       neighbours_reference(x, 0.01))
         np.testing.assert_array_equal(grid.query_pairs(0.004, per_point),
                                       neighbours_reference(x, 0.004))
+
+
+class _Strands:
+    """The fields ``ContactList.build`` reads: particles of strands of ``per`` particles."""
+
+    def __init__(self, n, per, radius):
+        self.n = n
+        self.strand = (np.arange(n) // per).astype(np.int32)
+        self.radius = np.full(n, radius)
+
+
+@pytest.mark.parametrize('n', [7, 200, 1200])   # tiny and small tables give whole shells
+def test_contact_list_holds_each_close_pair_of_two_strands_once(n):
+    """The half shells of the list find every pair of different strands within the reach
+    exactly once, as brute force does, in tables of every size."""
+    for x in clouds(1):
+        x = x[:n]
+        hair = _Strands(n, 5, 0.002)
+        contacts = ContactList(n, 0.01)
+        assert (contacts.grid.table_size >= DISJOINT_TABLE) == (n > 1000)
+        count = contacts.build(x, hair, 1.0, 0.006)        # R + skin = 0.004 + 0.006
+        per = contacts.first.size // contacts.found.size
+        listed = [tuple(sorted(contacts.grid.entries[[contacts.first[t], contacts.second[t]]]))
+                  for c, found in enumerate(contacts.found)
+                  for t in range(c * per, c * per + found)]
+        expected = [tuple(pair) for pair in neighbours_reference(x, 0.01)
+                    if hair.strand[pair[0]] != hair.strand[pair[1]]]
+        assert count == len(listed) == len(set(listed))
+        assert sorted(listed) == sorted(expected) and (n < 100 or len(expected) >= n // 4)
 
 
 def test_far_outlier_pair_is_found():

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import (FASTMATH, SLICES, SpatialHash, chunk_range, gather_sorted,
-                         sorted_cell_runs, sum_slices)
+                         pair_run_start, sorted_forward_runs, sum_slices)
 
 SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 27 cubes
 REFERENCES = ('rest', 'isolated')
@@ -45,10 +45,9 @@ def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs
     """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``), self terms aside.
 
     Mass and strand are given in the grid's sorted order. Each pair is evaluated once, from
-    the particle that comes first in the sorted order (every run starts after it), and its
-    term ``W`` is added to both particles: into row ``c`` of ``acc`` (all neighbours) and
-    ``acc_other`` (other strands) for slice ``c``, so slices never write the same memory.
-    ``sum_slices`` adds the rows up.
+    one side of its half shell (``forward_cell_runs``), and its term ``W`` is added to both
+    particles: into row ``c`` of ``acc`` (all neighbours) and ``acc_other`` (other strands)
+    for slice ``c``, so slices never write the same memory. ``sum_slices`` adds the rows up.
     """
     inv_h2 = 1.0 / (h * h)
     slices = acc.shape[0]
@@ -67,14 +66,14 @@ def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs
                 xi = sx[k]
                 yi = sy[k]
                 zi = sz[k]
-                runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
-                                              cell_start, mask, lo, hi, runs, last)
+                runs, last = sorted_forward_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                                 cell_start, mask, lo, hi, runs, last)
                 si = sorted_strand[k]
                 mi = sorted_mass[k]
                 rho = 0.0
                 rho_other = 0.0
-                for t in range(runs):
-                    start = max(lo[t], k + 1)
+                for t in range(abs(runs)):
+                    start = pair_run_start(lo[t], hi[t], k, runs)
                     for kk in range(np.uint64(start), np.uint64(max(hi[t], start))):
                         dx = sx[kk] - xi
                         dy = sy[kk] - yi

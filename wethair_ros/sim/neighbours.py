@@ -33,6 +33,9 @@ consecutive particles share a cell and reuse the gathered runs, see ``sorted_cel
     for t in range(m):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             j = entries[kk]   # candidate at (sx[kk], sy[kk], sz[kk]); test the distance
+
+A pass that evaluates each pair once queries the half shell instead (``sorted_forward_runs``,
+runs from ``pair_run_start``): 5 runs instead of 9.
 """
 
 import numba
@@ -229,6 +232,54 @@ def sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, m
     return runs, cell
 
 
+# The columns of a half shell besides the own one (``forward_cell_runs``).
+FORWARD_COLUMNS = ((1, -1), (1, 0), (1, 1), (0, 1))
+
+
+@njit(cache=True, inline='always')
+def forward_cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
+    """Runs of the half shell of cell ``(cx, cy, cz)``: each neighbour pair from one side only.
+
+    The own column from the own slab up and the four columns ``FORWARD_COLUMNS`` whole (13 of
+    the 26 neighbour cells, the own cell first): for a pass that evaluates every pair once,
+    the same pairs as ``cell_runs`` with ``max(lo, k + 1)`` in 5 runs instead of 9 (a run
+    holds one or two particles at a contact list's reach; their setup and mispredicted loop
+    exits cost more than the distance tests). Run 0 starts with the own cell: visit it from
+    ``k + 1`` (``pair_run_start``). No bucket is visited twice only for tables of
+    ``DISJOINT_TABLE`` and more; smaller ones give the whole ``cell_runs`` (returns the
+    number of runs, negative for those: then every run starts after ``k``).
+    """
+    if mask < DISJOINT_TABLE - 1 or 2 * slabs + 1 > MAX_DISJOINT_RUN:
+        return -cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi)
+    m = _add_run(hash_cell(cx, cy, cz, mask), slabs + 1, cell_start, mask, lo, hi, 0)
+    for dx, dy in FORWARD_COLUMNS:
+        m = _add_run(hash_cell(cx + dx, cy + dy, cz - slabs, mask), 2 * slabs + 1, cell_start,
+                     mask, lo, hi, m)
+    return m
+
+
+@njit(cache=True, inline='always')
+def sorted_forward_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, mask, lo, hi,
+                        runs, last):
+    """``forward_cell_runs`` of sorted particle ``k``, kept along a cell (``sorted_cell_runs``)."""
+    cell = grid_cell(sx[k], sy[k], sz[k], inv_cell, inv_slab)
+    if k == k0 or cell != last:
+        runs = forward_cell_runs(cell[0], cell[1], cell[2], slabs, cell_start, mask, lo, hi)
+    return runs, cell
+
+
+@njit(cache=True, inline='always')
+def pair_run_start(lo_t, hi_t, k, runs):
+    """First sorted index of run ``[lo_t, hi_t)`` to pair with ``k`` (``forward_cell_runs``).
+
+    After ``k`` in the run that holds it (its own cell), the whole run otherwise; with the
+    whole ``cell_runs`` (``runs < 0``) after ``k`` in every run.
+    """
+    if runs < 0 or lo_t <= k < hi_t:
+        return max(lo_t, k + 1)
+    return lo_t
+
+
 @njit(cache=True)
 def chunk_range(c, n, chunks):
     """Sorted indices ``[k0, k1)`` of chunk ``c`` of ``chunks``."""
@@ -383,11 +434,12 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
                 hi_runs, s_strand, s_radius, factor, skin, first, second, found):
     """Every pair of particles of different strands closer than ``factor * R_ij + skin``, once.
 
-    The grid's cell size bounds that distance for all pairs. Chunk ``c`` of the sorted order
-    writes its pairs, as positions ``k < kk`` in the grid's sorted order (particle ids are
-    ``entries[k]``), to ``first, second[c * per:(c + 1) * per]`` with ``per = first.size //
-    chunks``; ``found[c]`` is their number, or minus it when they did not fit (``ContactList``
-    then grows and lists again).
+    The grid's cell size bounds that distance for all pairs; each is found from one side of
+    its half shell (``forward_cell_runs``). Chunk ``c`` of the sorted order writes its pairs,
+    as positions ``k, kk`` in the grid's sorted order (particle ids are ``entries[k]``), to
+    ``first, second[c * per:(c + 1) * per]`` with ``per = first.size // chunks``; ``found[c]``
+    is their number, or minus it when they did not fit (``ContactList`` then grows and lists
+    again).
     """
     chunks = lo_runs.shape[0]
     per = first.size // chunks
@@ -400,19 +452,21 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
         runs = 0
         last = (np.int64(0), np.int64(0), np.int64(0))
         for k in range(k0, k1):
-            runs, last = sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
-                                          cell_start, mask, lo, hi, runs, last)
+            runs, last = sorted_forward_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs,
+                                             cell_start, mask, lo, hi, runs, last)
             xk = sx[k]
             yk = sy[k]
             zk = sz[k]
-            for t in range(runs):
-                for kk in range(max(lo[t], k + 1), hi[t]):    # later in the order: once
+            reach_k = factor * s_radius[k] + skin
+            strand_k = s_strand[k]
+            for t in range(abs(runs)):
+                for kk in range(pair_run_start(lo[t], hi[t], k, runs), hi[t]):   # once
                     dx = xk - sx[kk]
                     dy = yk - sy[kk]
                     dz = zk - sz[kk]
-                    limit = factor * (s_radius[k] + s_radius[kk]) + skin
+                    limit = reach_k + factor * s_radius[kk]
                     if (dx * dx + dy * dy + dz * dz < limit * limit
-                            and s_strand[kk] != s_strand[k]):
+                            and s_strand[kk] != strand_k):
                         if m < per:
                             first[base + m] = k
                             second[base + m] = kk
