@@ -17,6 +17,7 @@ from wethair_ros.sim.exchange import WaterExchange
 from wethair_ros.sim.separation import StrandSeparation
 from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
+from wethair_ros.sim.model import HairModel
 from wethair_ros.sim.state import HairState
 
 R, H = 0.002, 0.016          # two 1 mm hairs; kernel radius (cohesion.h)
@@ -26,7 +27,7 @@ def make_state(x, strand_count, radius=0.001, mass=1e-4):
     """A HairState whose rest shape and current positions are ``x``."""
     counts = np.asarray(strand_count, dtype=np.int32)
     offsets = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int32)
-    st = HairState(np.asarray(x, dtype=np.float64), offsets, counts, radius, mass)
+    st = HairState(HairModel(np.asarray(x, dtype=np.float64), offsets, counts, radius, mass))
     st.x[:] = st.rest_local
     return st
 
@@ -364,7 +365,7 @@ def scalp_state():
     """1000 strands x 32 particles combed over a 0.1 m head (the default groom)."""
     from wethair_ros.sim.groom import scalp_cap
     g = scalp_cap(1000, 32, 0.25, 0.1)
-    st = HairState(g.rest_local, g.strand_offset, g.strand_count, 0.001, 1e-4)
+    st = HairState(HairModel(g.rest_local, g.strand_offset, g.strand_count, 0.001, 1e-4))
     st.x[:] = st.rest_local
     st.saturation[:] = st.arc
     st.mass[:] = st.mass_dry * (1.0 + st.saturation)

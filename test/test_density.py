@@ -7,6 +7,7 @@ import pytest
 
 from references import density_reference
 from wethair_ros.sim.density import DensityPass, isolated_kernel_sum
+from wethair_ros.sim.model import HairModel
 from wethair_ros.sim.state import HairState
 
 
@@ -14,7 +15,7 @@ def make_state(x, strand_count, radius=0.001, mass=1e-4):
     """A HairState whose rest shape and current positions are ``x``."""
     counts = np.asarray(strand_count, dtype=np.int32)
     offsets = np.concatenate(([0], np.cumsum(counts)[:-1])).astype(np.int32)
-    st = HairState(np.asarray(x, dtype=np.float64), offsets, counts, radius, mass)
+    st = HairState(HairModel(np.asarray(x, dtype=np.float64), offsets, counts, radius, mass))
     st.x[:] = st.rest_local
     return st
 

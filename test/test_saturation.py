@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from wethair_ros.sim.saturation import SaturationPass, WetnessRates
+from wethair_ros.sim.model import HairModel
 from wethair_ros.sim.state import HairState
 
 MASS_DRY = 1e-4
@@ -25,7 +26,8 @@ def bent_strands(n_strands=12, m=16, length=0.25, seed=0):
         p = np.vstack([np.zeros(3), np.cumsum(direction * seg, axis=0)])
         points.append(p + [0.0, 0.01 * s, 0.0])
     rest = np.concatenate(points)
-    state = HairState(rest, np.arange(n_strands) * m, np.full(n_strands, m), 0.001, MASS_DRY)
+    state = HairState(HairModel(rest, np.arange(n_strands) * m, np.full(n_strands, m), 0.001,
+                                MASS_DRY))
     state.x[:] = rest
     return state
 
@@ -35,7 +37,7 @@ def straight_strand_state(directions, m=12, length=0.2):
     rest = np.concatenate([np.outer(np.linspace(0.0, length, m), d) + [0.0, 0.05 * k, 0.0]
                            for k, d in enumerate(directions)])
     n = len(directions)
-    state = HairState(rest, np.arange(n) * m, np.full(n, m), 0.001, MASS_DRY)
+    state = HairState(HairModel(rest, np.arange(n) * m, np.full(n, m), 0.001, MASS_DRY))
     state.x[:] = rest
     return state
 

@@ -161,7 +161,7 @@ def test_water_balance_and_bounds_over_1000_steps():
 
 
 def test_a_copy_of_the_state_continues_the_same_simulation():
-    """Everything that carries over between steps lives in the state (and the head pose)."""
+    """Everything that carries over between steps lives in the state, the head pose too."""
     params = {'groom.kind': 'scalp', 'groom.strands': 60, 'groom.particles_per_strand': 12,
               'wetness.initial': 1.0, 'adaptive.enabled': True, 'adaptive.hysteresis_deg': 15.0}
     sim = HairSimulator(params)
@@ -170,9 +170,8 @@ def test_a_copy_of_the_state_continues_the_same_simulation():
         sim.step(1.0 / 30.0)
     assert sim.state.drip_pending.any() and sim.state.was_refined.any()   # both carried over
     twin = HairSimulator(params)
-    twin.state.copy_from(sim.state)
-    twin.set_head_pose(sim.head.position, sim.head.quaternion)
-    twin.head.jump_to_target()
+    twin.restore(sim.snapshot())        # the head pose and the clock are in the state too
+    assert twin.steps == sim.steps and twin.wetness_target == sim.wetness_target
     for k in range(12, 18):
         for s in (sim, twin):
             s.set_head_pose(*vigorous_pose(k / 30.0))

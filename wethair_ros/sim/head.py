@@ -33,25 +33,39 @@ def checked_pose(position, quaternion):
     return position, quat_normalize(quaternion)
 
 
-class Head:
-    """Pose of the head now (end of the last step) and the pose it moves to next."""
+def _pose_view(row, columns, doc):
+    return property(lambda head: head.pose[row, columns], doc=doc)
 
-    def __init__(self, radius, scale_x=1.0, scale_y=1.0):
+
+class Head:
+    """Pose of the head now (end of the last step) and the pose it moves to next.
+
+    The two poses live in ``pose`` (2, 7) (a ``HairState.head_pose``, so that they are part of
+    the simulation's state): rows now and target, each position then unit quaternion.
+    """
+
+    def __init__(self, radius, scale_x=1.0, scale_y=1.0, pose=None):
         self.semi_axes = radius * np.array([scale_x, scale_y, 1.0])
-        self.position = np.zeros(3)
-        self.quaternion = np.array([0.0, 0.0, 0.0, 1.0])
-        self.target_position = self.position.copy()
-        self.target_quaternion = self.quaternion.copy()
+        self.pose = np.array([[0.0] * 6 + [1.0]] * 2) if pose is None else pose
         self.path = None      # poses at the end of each substep of the next step, or None
+
+    position = _pose_view(0, slice(0, 3), 'Position now (a view into ``pose``).')
+    quaternion = _pose_view(0, slice(3, 7), 'Orientation now (x, y, z, w; a view).')
+    target_position = _pose_view(1, slice(0, 3), 'Position at the end of the next step (a view).')
+    target_quaternion = _pose_view(1, slice(3, 7),
+                                   'Orientation at the end of the next step (a view).')
 
     def set_target(self, position, quaternion):
         """Pose the head reaches at the end of the next step (validated)."""
-        self.target_position, self.target_quaternion = checked_pose(position, quaternion)
+        self._set_target(*checked_pose(position, quaternion))
+
+    def _set_target(self, position, quaternion):
+        self.pose[1, :3] = position
+        self.pose[1, 3:] = quaternion
 
     def jump_to_target(self):
         """Make the target the current pose (no motion in between)."""
-        self.position = self.target_position.copy()
-        self.quaternion = self.target_quaternion.copy()
+        self.pose[0] = self.pose[1]
 
     def set_path(self, positions, quaternions):
         """Poses the head passes at the end of each substep of the next step (validated).
@@ -61,7 +75,7 @@ class Head:
         path = [checked_pose(p, q) for p, q in zip(positions, quaternions)]
         if not path:
             raise PoseError('an empty head path')
-        self.target_position, self.target_quaternion = path[-1]
+        self._set_target(*path[-1])
         self.path = path
 
     def substep_poses(self, substeps):

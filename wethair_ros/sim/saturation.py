@@ -53,6 +53,7 @@ import numpy as np
 from numba import njit, prange
 
 from .. import parameters
+from .state import ABSORBED, CLAMPED, DRIPPED, EVAPORATED
 
 CFL = 0.5             # fraction of the positivity limit one transport substep may use
 DROP_MASS = 5e-5      # kg, one drop of water (0.05 mL)
@@ -247,10 +248,10 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         drops = math.floor(drip_pending[s] / drop_mass)
         drip_pending[s] -= drops * drop_mass
         strand_drops[s] = np.int64(drops)
-        strand_water[s, 0] = absorbed
-        strand_water[s, 1] = dripped
-        strand_water[s, 2] = evaporated
-        strand_water[s, 3] = clamped
+        strand_water[s, ABSORBED] = absorbed
+        strand_water[s, DRIPPED] = dripped
+        strand_water[s, EVAPORATED] = evaporated
+        strand_water[s, CLAMPED] = clamped
         for i in range(first, end):
             mass[i] = mass_dry[i] * (1.0 + mass_gain * sat[i])
             stiffness_scale[i] = 1.0 + stiffness_gain * sat[i]
@@ -261,9 +262,10 @@ class SaturationPass:
     """Moves the water of ``state.saturation``; keeps the water balance in kg.
 
     ``absorbed``, ``dripped``, ``evaporated`` (kg) and ``drips`` (whole drops of
-    ``drop_mass`` kg) are running totals since construction, so that ``absorbed - dripped -
+    ``drop_mass`` kg) are running totals since the start, so that ``absorbed - dripped -
     evaporated == stored_water(state) - initial stored water`` at any time. ``clamped`` (kg,
-    included in those) is what the round-off guard moved; it stays at round-off level.
+    included in those) is what the round-off guard moved; it stays at round-off level. They
+    are kept in the state (``water_totals``, ``drips``), with the drips in flight.
     """
 
     def __init__(self, state, water_per_metre=None, drop_mass=DROP_MASS):
@@ -291,11 +293,8 @@ class SaturationPass:
 
         self.stiffness_scale = np.ones(n)   # derived from S each run (not carried over)
         self.damping_scale = np.ones(n)
-        self.absorbed = 0.0
-        self.dripped = 0.0
-        self.evaporated = 0.0
-        self.drips = 0
-        self.clamped = 0.0      # kg moved by the round-off guard (part of absorbed/dripped)
+        self._totals = state.water_totals           # ABSORBED .. CLAMPED (kg)
+        self._drips = state.drips
         self.substeps = 1                           # transport substeps of the last run
         s = state.n_strands
         self._flux = np.zeros(n)
@@ -306,6 +305,14 @@ class SaturationPass:
         self._strand_water = np.zeros((s, 4))       # kg absorbed, dripped, evaporated, clamped
         self._step_water = np.zeros(4)
         self._strand_drops = np.zeros(s, dtype=np.int64)
+
+    absorbed = property(lambda self: float(self._totals[ABSORBED]), doc='kg absorbed so far.')
+    dripped = property(lambda self: float(self._totals[DRIPPED]), doc='kg dripped so far.')
+    evaporated = property(lambda self: float(self._totals[EVAPORATED]),
+                          doc='kg evaporated so far.')
+    clamped = property(lambda self: float(self._totals[CLAMPED]),
+                       doc='kg moved by the round-off guard (part of absorbed and dripped).')
+    drips = property(lambda self: int(self._drips[0]), doc='Whole drops fallen so far.')
 
     def _max_ratio(self, conductance):
         """max_i (sum of the conductances of i's segments) / C_i: the transport speed bound."""
@@ -340,13 +347,8 @@ class SaturationPass:
             float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent, rates.absorption_rate,
             rates.drying_rate, rates.diffusion_along, rates.gravity_flow, rates.capacity,
             rates.mass_gain, rates.stiffness_gain, rates.damping_gain, self.drop_mass)
-        absorbed, dripped, evaporated, clamped = np.sum(self._strand_water, axis=0,
-                                                        out=self._step_water)
-        self.clamped += float(clamped)
-        self.absorbed += float(absorbed)
-        self.dripped += float(dripped)
-        self.evaporated += float(evaporated)
-        self.drips += int(self._strand_drops.sum())
+        self._totals += np.sum(self._strand_water, axis=0, out=self._step_water)
+        self._drips += self._strand_drops.sum()
 
     def run_reference(self, state, target_wetness, dt, rates):
         """Plain NumPy version of ``run`` (same results to round-off; allocates)."""
@@ -366,8 +368,8 @@ class SaturationPass:
         def local(half):
             s_new, evap = _absorb_and_dry_reference(sat, target, rates.absorption_rate,
                                                     rates.drying_rate, half)
-            self.evaporated += float(np.dot(evap, cap))
-            self.absorbed += float(np.dot(s_new - sat + evap, cap))
+            self._totals[EVAPORATED] += np.dot(evap, cap)
+            self._totals[ABSORBED] += np.dot(s_new - sat + evap, cap)
             sat[:] = s_new
 
         def euler():
@@ -388,12 +390,12 @@ class SaturationPass:
             self._clamp_reference(sat)
             local(0.5 * h)
             excess = np.maximum(sat[tips] - rates.capacity, 0.0) * cap[tips]
-            self.dripped += float(excess.sum())
+            self._totals[DRIPPED] += excess.sum()
             self._drip_pending += excess
             sat[tips] = np.minimum(sat[tips], rates.capacity)
         drops = np.floor(self._drip_pending / self.drop_mass)
         self._drip_pending -= drops * self.drop_mass
-        self.drips += int(drops.sum())
+        self._drips += int(drops.sum())
         state.mass[:] = state.mass_dry * (1.0 + rates.mass_gain * sat)
         self.stiffness_scale[:] = 1.0 + rates.stiffness_gain * sat
         self.damping_scale[:] = 1.0 + rates.damping_gain * sat
@@ -402,7 +404,7 @@ class SaturationPass:
         cap = self.water_capacity
         spilled = float(np.dot(np.maximum(sat - 1.0, 0.0), cap))
         filled = float(np.dot(np.maximum(-sat, 0.0), cap))
-        self.dripped += spilled
-        self.absorbed += filled
-        self.clamped += spilled + filled
+        self._totals[DRIPPED] += spilled
+        self._totals[ABSORBED] += filled
+        self._totals[CLAMPED] += spilled + filled
         np.clip(sat, 0.0, 1.0, out=sat)

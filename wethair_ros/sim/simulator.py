@@ -23,6 +23,7 @@ from .cohesion import CohesionPass, VolumeCohesionPass
 from .density import capped_rho, DensityPass
 from .groom import from_params as groom_from_params
 from .head import Head
+from .model import HairModel
 from .render_strands import RenderStrands
 from .exchange import WaterExchange
 from .saturation import SaturationPass, WetnessRates
@@ -51,9 +52,11 @@ class HairSimulator:
         self.params = parameters.validate(params or {})
         p = self.params
         self.groom = groom if groom is not None else groom_from_params(p)
-        self.state = HairState(self.groom.rest_local, self.groom.strand_offset,
+        self.model = HairModel(self.groom.rest_local, self.groom.strand_offset,
                                self.groom.strand_count, p['groom.hair_radius'], MASS_DRY)
-        self.head = Head(p['head.radius'], p['head.scale_x'], p['head.scale_y'])
+        self.state = HairState(self.model)
+        self.head = Head(p['head.radius'], p['head.scale_x'], p['head.scale_y'],
+                         pose=self.state.head_pose)
         n, s = self.state.n, self.state.n_strands
         self._stiffness_profile = np.empty(n)
         self._stiffness = np.empty(n)
@@ -65,10 +68,7 @@ class HairSimulator:
         self._rho = np.zeros(n)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
         self.step_ms = 0.0
-        self.steps = 0
-        self.sim_time = 0.0
-        self.strand_resets = 0
-        self.wetness_target = p['wetness.initial']
+        self.state.wetness_target = p['wetness.initial']
         self.water = SaturationPass(self.state)
         st = self.state
         st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
@@ -86,6 +86,27 @@ class HairSimulator:
         self.render_ms = 0.0
         self._apply_params()
         self.reset()
+
+    # --- the state's clock and inputs, read and set through the simulator ----------------------
+    steps = property(lambda self: self.state.steps,
+                     lambda self, value: setattr(self.state, 'steps', value),
+                     doc='Steps taken.')
+    sim_time = property(lambda self: self.state.sim_time,
+                        lambda self, value: setattr(self.state, 'sim_time', value),
+                        doc='Simulated seconds.')
+    strand_resets = property(lambda self: self.state.strand_resets,
+                             lambda self, value: setattr(self.state, 'strand_resets', value),
+                             doc='Strands put back to rest by the fault guard so far.')
+    wetness_target = property(lambda self: self.state.wetness_target,
+                              doc='The wetness the hair moves toward (``set_wetness``).')
+
+    def snapshot(self):
+        """A copy of the simulation's state (``restore`` goes back to it)."""
+        return self.state.copy()
+
+    def restore(self, snapshot):
+        """Go back to a ``snapshot`` of this simulation (or of one of the same groom)."""
+        self.state.copy_from(snapshot)
 
     # --- inputs -------------------------------------------------------------------------------
     def set_head_pose(self, position, quaternion):
@@ -119,7 +140,7 @@ class HairSimulator:
         value = float(value)
         if not (0.0 <= value <= 1.0):
             raise ValueError(f'wetness must be in [0, 1], got {value}')
-        self.wetness_target = value
+        self.state.wetness_target = value
 
     def update_params(self, changes):
         """Apply live parameter changes (validated; read-only ones are refused)."""

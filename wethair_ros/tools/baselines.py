@@ -96,13 +96,7 @@ class Constants:
 def clone_simulator(sim):
     """A new simulator with ``sim``'s parameters, groom and current state (a deep copy)."""
     twin = HairSimulator(sim.params, groom=sim.groom)
-    twin.state.copy_from(sim.state)
-    twin.head.position = sim.head.position.copy()
-    twin.head.quaternion = sim.head.quaternion.copy()
-    twin.head.target_position = sim.head.target_position.copy()
-    twin.head.target_quaternion = sim.head.target_quaternion.copy()
-    twin.wetness_target = sim.wetness_target
-    twin.steps, twin.sim_time = sim.steps, sim.sim_time
+    twin.restore(sim.snapshot())
     return twin
 
 
