@@ -6,32 +6,14 @@
 
     # simulation steps per second (wall clock) [Hz] range 1 .. 1000
     rate_hz: 30.0
-    # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in whole substeps of 1/(rate_hz x substeps) range 1 .. 32
-    substeps: 2
     # simulated time per step at most: beyond it (a machine that cannot hold rate_hz) the hair is carried with the head and the simulation falls behind the wall clock [s] range 0.001 .. 10
     max_step: 0.1
-    # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
-    threads: 0
     # frame of every published message and of the head pose
     frame_id: "world"
-
-    # publish hair/points every n-th step (0 = never) range 0 .. 1000
-    points.decimation: 1
-
-    # publish hair/markers every n-th step (0 = never) range 0 .. 1000
-    markers.decimation: 2
-    # strands drawn in hair/markers (evenly picked) range 0 .. 100000
-    markers.max_strands: 1000
-
-    # seconds between /diagnostics messages [s] range 0.1 .. 60
-    diagnostics.period: 1.0
-
-    # a head jump larger than this resets the strands at the new pose [m] range 0 .. 100
-    pose.teleport_distance: 0.5
-    # poses stamped further than this in the future are rejected [s] range 0 .. 3600
-    pose.max_future: 1.0
-    # reject poses whose header.frame_id is set and differs from frame_id
-    pose.check_frame: true
+    # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in whole substeps of 1/(rate_hz x substeps) range 1 .. 32
+    substeps: 2
+    # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
+    threads: 0
 
     # two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, or USD by its extension), usd, or bundle (a disc of roots under the head, hanging free: figure 5) one of two_strands | scalp | file | usd | bundle (read-only)
     groom.kind: "scalp"
@@ -156,6 +138,25 @@
     render.strands_per_guide: 10
     # pull of a soaked render strand toward its clump guide at the tip (0 = interpolated only, 1 = onto the guide) range 0 .. 1
     render.gather: 0.85
+
+    # publish hair/points every n-th step (0 = never) range 0 .. 1000
+    points.decimation: 1
+
+    # publish hair/markers every n-th step (0 = never) range 0 .. 1000
+    markers.decimation: 2
+    # strands drawn in hair/markers (evenly picked) range 0 .. 100000
+    markers.max_strands: 1000
+
+    # seconds between /diagnostics messages [s] range 0.1 .. 60
+    diagnostics.period: 1.0
+
+    # a head jump larger than this resets the strands at the new pose [m] range 0 .. 100
+    pose.teleport_distance: 0.5
+    # poses stamped further than this in the future are rejected [s] range 0 .. 3600
+    pose.max_future: 1.0
+    # reject poses whose header.frame_id is set and differs from frame_id
+    pose.check_frame: true
+
     # publish hair/render_markers every n-th step (0 = never) range 0 .. 1000
     render.markers_decimation: 0
     # render strands drawn in hair/render_markers (evenly picked) range 0 .. 1e+06

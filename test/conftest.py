@@ -19,7 +19,7 @@ def vigorous_pose(t, shake_hz=3.0, shake_deg=35.0, nod_hz=1.3, nod_deg=20.0, swa
 def small_scalp():
     """Parameters of a small scalp groom that still covers the head."""
     return {'groom.kind': 'scalp', 'groom.strands': 120, 'groom.particles_per_strand': 16,
-            'adaptive.enabled': False, 'rerun.mode': 'none'}
+            'adaptive.enabled': False}
 
 
 @pytest.fixture

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from groom_files import fringe_groom, fringe_strands, straight_groom, straight_strands
-from wethair_ros import parameters
 from wethair_ros.sim import groom as grooms
+from wethair_ros.sim.config import SimConfig
 from wethair_ros.sim.hairfile import HairFileError, write_hair
 from wethair_ros.sim.placement import fit_sphere, surface_distance
 from wethair_ros.sim.simulator import HairSimulator
@@ -70,7 +70,7 @@ def test_truncated_hair_file_is_a_clear_error(tmp_path):
 
 def file_groom(path, **overrides):
     """The groom the simulator builds from ``path`` with the defaults of a file groom."""
-    return grooms.from_params(parameters.validate(
+    return grooms.from_config(SimConfig.from_flat(
         {'groom.kind': 'file', 'groom.file': str(path), **overrides}))
 
 

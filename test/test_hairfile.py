@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from wethair_ros import parameters
+from wethair_ros.sim.config import SimConfig
 from wethair_ros.sim.groom import file_groom
 from wethair_ros.sim.hairfile import (HairFileError, read_hair, read_hair_arrays, resample_strand,
                                       write_hair)
@@ -189,10 +190,9 @@ def test_resampling_a_straight_line_gives_equal_segments():
 
 def file_params(path, **overrides):
     """Parameters of a file groom placed as given (fit none) on a head too small to touch it."""
-    return parameters.validate({'groom.kind': 'file', 'groom.file': str(path),
+    return SimConfig.from_flat({'groom.kind': 'file', 'groom.file': str(path),
                                 'groom.file_fit': 'none', 'groom.file_scale': 1.0,
-                                'groom.segment_length': 0.0, 'head.radius': 0.01,
-                                **overrides})
+                                'groom.segment_length': 0.0, 'head.radius': 0.01, **overrides})
 
 
 def test_file_groom_layout_units_offset_and_axes(tmp_path):

@@ -13,6 +13,7 @@ from std_srvs.srv import Trigger
 from visualization_msgs.msg import MarkerArray
 
 from ros_helpers import NodeProcess, Probe
+from wethair_ros import parameters
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
@@ -92,7 +93,7 @@ def test_roots_follow_the_published_pose(node, probe):
     pub = probe.node.create_publisher(PoseStamped, '/head_pose', qos_profile_sensor_data)
     position = np.array([0.3, -0.2, 0.1])
     quat = quat_from_axis_angle([0.0, 0.0, 1.0], 0.6)
-    groom = HairSimulator(PARAMS).groom
+    groom = HairSimulator(parameters.simulator_values(PARAMS)).groom
     anchors = groom.rest_local[groom.strand_offset] @ quat_to_matrix(quat).T + position
 
     def roots_match():
@@ -139,7 +140,7 @@ def test_reset_service_puts_strands_back(node, probe):
     assert set_param(probe, 'dynamics.gravity', 0.0, ParameterType.PARAMETER_DOUBLE).successful
     cloud = Latest(probe, PointCloud2, '/hair/points')
     pub = probe.node.create_publisher(PoseStamped, '/head_pose', qos_profile_sensor_data)
-    groom = HairSimulator(PARAMS).groom
+    groom = HairSimulator(parameters.simulator_values(PARAMS)).groom
 
     def deviation():
         pts = decode_point_cloud(cloud.msg)

@@ -115,7 +115,7 @@ def pose_msg(position, quat=(0.0, 0.0, 0.0, 1.0), frame='world', stamp=None):
 
 def rest_world(params, position, quat=(0.0, 0.0, 0.0, 1.0)):
     """Rest positions of every guide particle with the head at ``position``, ``quat``."""
-    groom = HairSimulator(params).groom
+    groom = HairSimulator(parameters.simulator_values(params)).groom
     return groom.rest_local @ quat_to_matrix(np.asarray(quat, float)).T + np.asarray(position)
 
 

@@ -29,13 +29,12 @@ DOMAIN = 86
 def shipped(name):
     """The parameters of ``config/<name>.yaml`` that the simulator knows."""
     values = yaml.safe_load((CONFIG / f'{name}.yaml').read_text())['/**']['ros__parameters']
-    return {k: v for k, v in values.items() if k in parameters.BY_NAME}
+    return parameters.simulator_values(values)
 
 
 def settle(config, rate_hz, substeps, interactions='pairs'):
     """The config soaked on a still head for ``SECONDS``; returns the simulator and speeds."""
-    sim = HairSimulator({**shipped(config), 'wetness.initial': 1.0, 'rate_hz': float(rate_hz),
-                         'substeps': substeps, 'rerun.mode': 'none',
+    sim = HairSimulator({**shipped(config), 'wetness.initial': 1.0, 'substeps': substeps,
                          'interactions': interactions})
     dt = 1.0 / rate_hz
     for _ in range(int(round(SECONDS * rate_hz))):

@@ -8,7 +8,7 @@ from wethair_ros.sim.model import HairModel
 from wethair_ros.sim.state import HairState
 
 MASS_DRY = 1e-4
-DEFAULT = WetnessRates.from_params()
+DEFAULT = WetnessRates.from_config()
 NO_TRANSPORT = DEFAULT._replace(diffusion_along=0.0, gravity_flow=0.0)
 
 

@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 
 from groom_files import fringe_strands, straight_strands
-from wethair_ros import parameters
 from wethair_ros.sim import groom as grooms
+from wethair_ros.sim.config import SimConfig
 from wethair_ros.sim.placement import surface_distance
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.usdfile import read_usd_curves, UsdFileError, write_usd_curves
 
 
 def usd_groom(path, **overrides):
-    return grooms.from_params(parameters.validate({'groom.kind': 'usd', 'groom.file': str(path),
+    return grooms.from_config(SimConfig.from_flat({'groom.kind': 'usd', 'groom.file': str(path),
                                                    **overrides}))
 
 
@@ -35,7 +35,7 @@ def test_a_usd_groom_lands_on_the_head(tmp_path, ext):
     path = tmp_path / f'straight.{ext}'
     write_usd_curves(path, [s[:, [1, 2, 0]] for s in straight_strands(150)],  # z up -> y up
                      meters_per_unit=0.005, up_axis='Y', translate=(400.0, 0.0, 0.0))
-    groom = grooms.from_params(parameters.validate({'groom.kind': 'file',
+    groom = grooms.from_config(SimConfig.from_flat({'groom.kind': 'file',
                                                     'groom.file': str(path)}))
     axes = np.full(3, 0.101)
     roots = groom.rest_local[groom.strand_offset]
@@ -60,7 +60,7 @@ def test_the_simulator_runs_a_usd_groom(tmp_path):
     path = tmp_path / 'f.usdc'
     write_usd_curves(path, fringe_strands(), meters_per_unit=0.001, up_axis='Z')
     sim = HairSimulator({'groom.kind': 'usd', 'groom.file': str(path),
-                         'groom.file_up_axis': '+x', 'rerun.mode': 'none'})
+                         'groom.file_up_axis': '+x'})
     # USD's upAxis is Z here: groom.file_up_axis (for .hair) does not turn a USD groom.
     assert sim.groom.placement.up_axis == '+z'
     sim.step(1 / 30)

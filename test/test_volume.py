@@ -31,8 +31,7 @@ def volume_fields(st, h, rot=np.eye(3), trans=np.zeros(3)):
 def shaken():
     """A wet 300 x 16 scalp after half a second of the vigorous shake, volume method."""
     sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
-                         'wetness.initial': 1.0, 'rerun.mode': 'none',
-                         'interactions': 'volume'})
+                         'wetness.initial': 1.0, 'interactions': 'volume'})
     for k in range(30):
         sim.set_head_pose(*vigorous_pose((k + 1) / 60))
         sim.step(1 / 60)
@@ -69,7 +68,7 @@ def test_shaken_scalp_matches_the_pair_sum(shaken):
 
 def test_scalp_at_rest_matches_and_rho_cohesion_is_the_mass():
     sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 16,
-                         'rerun.mode': 'none', 'interactions': 'volume'})
+                         'interactions': 'volume'})
     st = sim.state
     np.testing.assert_allclose(sim.density_pass.rho_cohesion, st.mass, rtol=1e-9)
     est = st.density.copy(), st.density_other.copy()
@@ -133,8 +132,7 @@ def test_one_and_two_threads_agree(random_state):
 
 
 def test_method_switches_live():
-    sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8,
-                         'rerun.mode': 'none'})
+    sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8})
     assert isinstance(sim.density_pass, DensityPass) and sim.density_pass.method == 'pairs'
     assert isinstance(sim.cohesion, CohesionPass)
     sim.update_params({'interactions': 'volume'})
@@ -150,8 +148,7 @@ def test_method_switches_live():
 @pytest.fixture(scope='module')
 def settled_wet():
     """A 300 x 32 scalp settled dry, then soaked at once (no clumps yet), and eq. 1's rho."""
-    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 32,
-                         'rerun.mode': 'none'})
+    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 32})
     for _ in range(60):
         sim.step(1 / 60)
     st = sim.state
@@ -204,7 +201,7 @@ def test_volume_pull_is_zero_when_dry(settled_wet):
 def test_volume_pull_ignores_the_own_strand():
     """One strand alone, bent into a hook: its own particles never pull each other."""
     sim = HairSimulator({'groom.kind': 'two_strands', 'groom.particles_per_strand': 9,
-                         'wetness.initial': 1.0, 'rerun.mode': 'none'})
+                         'wetness.initial': 1.0})
     st = sim.state
     rho = st.mass.copy()
     one = st.strand == 0

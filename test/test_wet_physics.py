@@ -22,9 +22,9 @@ def two_strands(wetness, interactions='pairs'):
     """The paper's scene as shipped in config/two_strands.yaml, at the given wetness."""
     text = (pathlib.Path(__file__).resolve().parent.parent / 'config' / 'two_strands.yaml')
     shipped = yaml.safe_load(text.read_text())['/**']['ros__parameters']
-    sim_params = {k: v for k, v in shipped.items() if k in parameters.BY_NAME}
+    sim_params = parameters.simulator_values(shipped)
     return HairSimulator({**sim_params, 'wetness.initial': wetness, 'adaptive.enabled': False,
-                          'rerun.mode': 'none', 'interactions': interactions})
+                          'interactions': interactions})
 
 
 def gaps(sim):

@@ -32,7 +32,8 @@ from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_main import exit_on_signal, run_node
 from wethair_ros.ros_params import descriptor
 from wethair_ros.sim import placement as placing, simulator
-from wethair_ros.sim.groom import from_params as groom_from_params, is_file as groom_is_file
+from wethair_ros.sim.config import SimConfig
+from wethair_ros.sim.groom import from_config as groom_from_config, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
 from wethair_ros.sim.simulator import HairSimulator
 
@@ -41,8 +42,6 @@ WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
-NODE_LEVEL = ('rate_hz', 'max_step', 'frame_id', 'points.', 'markers.', 'diagnostics.', 'pose.',
-              'rerun.', 'render.markers_')
 # Executor threads: for the step, head poses, diagnostics, and the rest (wetness, parameters,
 # reset).
 
@@ -102,8 +101,9 @@ class WetHairNode(Node):
         self._max_pose_age = 0.0
 
         # The groom first: a bad file or placement stops the start before anything is opened.
-        groom = self._build_groom()
-        self.sim = HairSimulator(self.config, groom=groom)
+        sim_config = SimConfig.from_flat(parameters.simulator_values(self.config))
+        groom = self._build_groom(sim_config)
+        self.sim = HairSimulator(sim_config, groom=groom)
         # Compared with each new pose: a first pose far from the start teleports too.
         self._last_position = self.sim.head.position.copy()
 
@@ -170,12 +170,12 @@ class WetHairNode(Node):
             raise ConfigError("parameter 'frame_id' must not be empty")
         return config
 
-    def _build_groom(self):
+    def _build_groom(self, sim_config):
         """The groom of the parameters; a file groom's placement is logged (and warned about)."""
         try:
-            groom = groom_from_params(self.config)
+            groom = groom_from_config(sim_config)
         except (OSError, ValueError) as e:   # a missing, corrupt or unplaceable file, ...
-            prefix = "parameter 'groom.file': " if groom_is_file(self.config) else ''
+            prefix = "parameter 'groom.file': " if groom_is_file(sim_config) else ''
             raise ConfigError(f'{prefix}{e}') from None
         if groom.placement is not None:
             self._log_placement(groom)
@@ -355,7 +355,7 @@ class WetHairNode(Node):
     def _apply_changes(self, changes):
         for name, value in changes.items():
             self.config[name] = parameters.BY_NAME[name].coerce(value)
-        sim_changes = {k: self.config[k] for k in changes if not k.startswith(NODE_LEVEL)}
+        sim_changes = parameters.simulator_values({k: self.config[k] for k in changes})
         if sim_changes:
             self.sim.update_params(sim_changes)
         if 'rate_hz' in changes:

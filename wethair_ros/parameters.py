@@ -1,90 +1,25 @@
-"""Every parameter of the node, declared once.
+"""Every parameter of the node, declared once: the simulator's and the node's own.
 
-This table is the single source for the ROS parameter declarations (``node.py``), the simulator's
-configuration (``HairSimulator`` validates its flat dict against it), ``config/wethair.yaml`` and
-the README's parameter table (a test keeps them in agreement). It imports no ROS.
+This table is the single source for the ROS parameter declarations (``node.py``),
+``config/wethair.yaml`` and the README's parameter table (a test keeps them in agreement). The
+simulator's part is ``wethair_ros.sim.config.SIM_PARAMETERS`` (the node maps those values onto
+a ``SimConfig``); the node adds its loop, outputs and Rerun recording. It imports no ROS.
 """
 
-from dataclasses import dataclass
-from typing import Any, Optional, Sequence, Tuple
-
-
-@dataclass(frozen=True)
-class Param:
-    """One parameter: name, default, allowed values and what it means."""
-
-    name: str
-    default: Any
-    description: str
-    range: Optional[Tuple[float, float]] = None   # inclusive numeric range
-    choices: Optional[Sequence[str]] = None       # allowed strings
-    read_only: bool = False                       # cannot change while running
-    unit: str = ''
-
-    @property
-    def type_name(self) -> str:
-        """The ROS type of the parameter, from its default."""
-        return {bool: 'bool', int: 'int', float: 'double', str: 'string',
-                tuple: 'double[]'}[type(self.default)]
-
-    def coerce(self, value):
-        """``value`` (already checked) as the table's type.
-
-        An int for a double becomes a float, a sequence for a double array a list of floats.
-        """
-        if isinstance(self.default, tuple):
-            return [float(v) for v in value]
-        return float(value) if isinstance(self.default, float) else value
-
-    def check(self, value) -> Optional[str]:
-        """Return None when ``value`` is allowed, else the reason it is not."""
-        if isinstance(self.default, tuple):
-            return self._check_array(value)
-        expected = type(self.default)
-        if expected is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)
-        if type(value) is not expected:
-            return (f"parameter '{self.name}' must be of type {self.type_name}, "
-                    f"got {type(value).__name__} {value!r}")
-        if self.range is not None:
-            lo, hi = self.range
-            if not (lo <= value <= hi):   # also False for NaN
-                return (f"parameter '{self.name}' = {value!r} is out of range "
-                        f"[{lo}, {hi}]{(' ' + self.unit) if self.unit else ''}")
-        if self.choices is not None and value not in self.choices:
-            return (f"parameter '{self.name}' = {value!r} is not one of "
-                    f"{', '.join(self.choices)}")
-        return None
-
-    def _check_array(self, value) -> Optional[str]:
-        n = len(self.default)
-        if isinstance(value, (str, bytes, bool)) or not hasattr(value, '__len__'):
-            return (f"parameter '{self.name}' must be of type {self.type_name} (a list of {n} "
-                    f"numbers), got {type(value).__name__} {value!r}")
-        values = list(value)
-        if len(values) != n or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                       for v in values):
-            return (f"parameter '{self.name}' must be a list of {n} numbers, got "
-                    f"{values!r}")
-        lo, hi = self.range
-        if not all(lo <= v <= hi for v in values):   # also False for NaN
-            return (f"parameter '{self.name}' = {values!r} has a value out of range "
-                    f"[{lo}, {hi}]{(' ' + self.unit) if self.unit else ''}")
-        return None
-
+from .sim.config import Param, SIM_BY_NAME, SIM_PARAMETERS
+from .sim.config import defaults as _defaults, validate as _validate
 
 P = Param
-PARAMETERS = (
+NODE_LOOP = (
     # --- node loop -------------------------------------------------------------------------
     P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
-    P('substeps', 2, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
-      'the last one in whole substeps of 1/(rate_hz x substeps)', (1, 32)),
     P('max_step', 0.1, 'simulated time per step at most: beyond it (a machine that cannot hold '
       'rate_hz) the hair is carried with the head and the simulation falls behind the wall '
       'clock', (0.001, 10.0), unit='s'),
-    P('threads', 0, 'threads of the simulation kernels (0 = all numba has, one per core); fewer '
-      'leave cores to the rest of the robot', (0, 1024)),
     P('frame_id', 'world', 'frame of every published message and of the head pose'),
+)
+NODE_OUTPUTS = (
+    # --- published messages and head poses --------------------------------------------------
     P('points.decimation', 1, 'publish hair/points every n-th step (0 = never)', (0, 1000)),
     P('markers.decimation', 2, 'publish hair/markers every n-th step (0 = never)', (0, 1000)),
     P('markers.max_strands', 1000, 'strands drawn in hair/markers (evenly picked)', (0, 100000)),
@@ -95,112 +30,7 @@ PARAMETERS = (
       'poses stamped further than this in the future are rejected', (0.0, 3600.0), unit='s'),
     P('pose.check_frame', True,
       'reject poses whose header.frame_id is set and differs from frame_id'),
-    # --- groom -----------------------------------------------------------------------------
-    P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, '
-      'or USD by its extension), usd, or bundle (a disc of roots under the head, hanging free: '
-      'figure 5)', choices=('two_strands', 'scalp', 'file', 'usd', 'bundle'),
-      read_only=True),
-    P('groom.file', '', "groom file: Cem Yuksel .hair, or USD (.usd/.usda/.usdc) BasisCurves",
-      read_only=True),
-    P('groom.file_fit', 'head', 'head: scale and move the groom so its roots lie on the head; '
-      'none: as given, with file_scale, file_up_axis and file_offset', choices=('head', 'none'),
-      read_only=True),
-    P('groom.file_scale', 0.01, 'metres per unit of a .hair file (0.01: centimetres), with '
-      'file_fit none', (1e-6, 1e3), read_only=True),
-    P('groom.file_offset', (0.0, 0.0, 0.0), 'x, y, z added to the groom after scaling, with '
-      'file_fit none', (-100.0, 100.0), read_only=True, unit='m'),
-    P('groom.file_up_axis', '+z', 'up axis of a .hair file (turned to REP-103 Z up; USD '
-      'files carry their own)', choices=('+x', '-x', '+y', '-y', '+z', '-z'), read_only=True),
-    P('groom.segment_length', 0.008, 'file grooms: particle spacing along a strand, so short '
-      'strands get few particles (3 at least) and long ones many (256 at most); 0: '
-      'particles_per_strand each', (0.0, 0.5), read_only=True, unit='m'),
-    P('groom.strands', 200, 'guide strands on the scalp cap (file: at most this many)',
-      (1, 100000), read_only=True),
-    P('groom.particles_per_strand', 32, 'guide particles per strand (root included; file grooms: '
-      'with segment_length 0)', (3, 256), read_only=True),
-    P('groom.length', 0.25, 'strand length', (0.005, 5.0), read_only=True, unit='m'),
-    P('groom.cap_angle_deg', 110.0, 'roots cover the cap up to this polar angle from the crown',
-      (1.0, 180.0), read_only=True, unit='deg'),
-    P('groom.curl_radius', 0.0, 'helix radius of curly hair (0 = straight)', (0.0, 0.1),
-      read_only=True, unit='m'),
-    P('groom.curl_turns', 3.0, 'helix turns along a curly strand', (0.0, 50.0), read_only=True),
-    P('groom.seed', 7, 'random seed of the groom (jitter of roots and lengths)', (0, 2**31 - 1),
-      read_only=True),
-    P('groom.bundle_radius', 0.02, "radius of the disc of roots of groom.kind 'bundle'",
-      (0.001, 1.0), read_only=True, unit='m'),
-    P('groom.hair_radius', 0.001, 'particle radius r (collision and cohesion R = r_a + r_b)',
-      (1e-5, 0.05), read_only=True, unit='m'),
-    # --- head ------------------------------------------------------------------------------
-    P('head.radius', 0.1, 'head sphere radius (ellipsoid: the z semi-axis)', (0.01, 2.0),
-      read_only=True, unit='m'),
-    P('head.scale_x', 1.0, 'ellipsoid x semi-axis as a multiple of head.radius', (0.2, 5.0),
-      read_only=True),
-    P('head.scale_y', 1.0, 'ellipsoid y semi-axis as a multiple of head.radius', (0.2, 5.0),
-      read_only=True),
-    P('head.friction', 0.3, 'fraction of tangential motion removed on head contact', (0.0, 1.0)),
-    # --- dynamics (DFTL) -------------------------------------------------------------------
-    P('dynamics.gravity', 9.81, 'gravity along -z of frame_id', (0.0, 100.0), unit='m/s^2'),
-    P('dynamics.s_damp', 0.9, 'DFTL velocity correction s_damp', (0.0, 1.0)),
-    P('dynamics.damping', 1.0, 'velocity damping rate (dry)', (0.0, 100.0), unit='1/s'),
-    P('dynamics.internal_friction', 30.0, "rate at which a particle's velocity relative to its "
-      'leader decays (damps bends, not the swing)', (0.0, 1e4), unit='1/s'),
-    P('dynamics.stiffness_root', 0.6, 'bending stiffness toward the rest shape at the root '
-      '(fraction per 1/60 s)', (0.0, 1.0)),
-    P('dynamics.stiffness_tip', 0.02, 'bending stiffness at the tip', (0.0, 1.0)),
-    P('dynamics.stiffness_exponent', 1.5, 'shape of the root-to-tip stiffness profile',
-      (0.1, 10.0)),
-    P('dynamics.max_speed', 50.0, 'a particle faster than this resets its strand (fault guard)',
-      (0.1, 1e4), unit='m/s'),
-    # --- density, cohesion -----------------------------------------------------------------
-    P('interactions', 'pairs', 'hair-hair terms (eqs. 1 and 3 between strands) by exact pair '
-      'sums, or from a splatted volume (linear in the hair; density a few % off, the pull of '
-      'eq. 1 about 0.8 of the sum; docs/physics.md)', choices=('pairs', 'volume')),
-    P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
-    P('cohesion.enabled', True, 'cohesion between wet strands (eq. 1)'),
-    P('cohesion.delta', 0.08, 'adhesion coefficient delta (eq. 1)', (0.0, 10.0)),
-    P('cohesion.u_atten', 0.6, 'U_atten: scale of cohesion for hair in water (eq. 1)',
-      (0.0, 1e6)),
-    P('cohesion.kernel', 'shifted', 'reading of the kernel C(r) of eq. 2',
-      choices=('shifted', 'remapped', 'literal')),
-    P('cohesion.h', 0.016, 'kernel radius h of eq. 2', (1e-4, 1.0), unit='m'),
-    P('cohesion.rho_max', 2.0, "eq. 1's density at most this multiple of the particle's mass "
-      '(without a cap dense clumps pull ever harder and blow up)', (1.0, 100.0)),
-    P('cohesion.s_mean', 'pair', 'S_mean of eq. 1: pair mean or global mean saturation',
-      choices=('pair', 'global')),
-    P('cohesion.drag', 20.0, 'liquid-bridge drag: rate at which the relative motion of wet '
-      'neighbouring strands decays', (0.0, 1e4), unit='1/s'),
-    P('collision.strands', True, 'keep particles of different strands at least R apart'),
-    # --- wetness (saturation transport) -----------------------------------------------------
-    P('wetness.initial', 0.0, 'initial wetness target (0 dry .. 1 soaked)', (0.0, 1.0)),
-    P('wetness.tip_exponent', 1.0, 'saturation profile root->tip: S = target * s^exponent '
-      '(fig. 1b)', (0.0, 10.0)),
-    P('wetness.absorption_rate', 1.0, 'rate saturation approaches the target', (0.0, 100.0),
-      unit='1/s'),
-    P('wetness.drying_rate', 0.02, 'evaporation rate', (0.0, 100.0), unit='1/s'),
-    P('wetness.diffusion_along', 0.5, 'diffusion along a strand', (0.0, 100.0), unit='1/s'),
-    P('wetness.diffusion_across', 0.05, 'diffusion between touching strands', (0.0, 100.0),
-      unit='1/s'),
-    P('wetness.gravity_flow', 0.2, 'flow toward the tip per unit of downward slope',
-      (0.0, 100.0), unit='1/s'),
-    P('wetness.capacity', 0.95, 'tip saturation above which water drips', (0.0, 1.0)),
-    P('wetness.mass_gain', 1.0, 'mass = m_dry * (1 + mass_gain * S)', (0.0, 10.0)),
-    P('wetness.stiffness_gain', 0.5, 'stiffness *= 1 + stiffness_gain * S', (0.0, 10.0)),
-    P('wetness.damping_gain', 1.0, 'damping *= 1 + damping_gain * S', (0.0, 10.0)),
-    # --- adaptive sampling -----------------------------------------------------------------
-    P('adaptive.enabled', True, 'Bezier refinement of bending wet strands (paper II.2)'),
-    P('adaptive.angle_deg', 10.0, 'bend angle that switches refinement on', (0.0, 180.0),
-      unit='deg'),
-    P('adaptive.hysteresis_deg', 2.0, 'refinement switches off below angle_deg - this',
-      (0.0, 90.0), unit='deg'),
-    P('adaptive.max_per_segment', 4, 'refined particles per guide segment at most', (1, 32)),
-    P('adaptive.budget', 65536, 'refined particles in total at most', (0, 10_000_000),
-      read_only=True),
-    # --- render strands --------------------------------------------------------------------
-    P('render.strands_per_guide', 10, 'render strands drawn around each guide, interpolated '
-      'from the nearest guides and gathered into clumps when wet (0 = none)', (0, 64),
-      read_only=True),
-    P('render.gather', 0.85, 'pull of a soaked render strand toward its clump guide at the '
-      'tip (0 = interpolated only, 1 = onto the guide)', (0.0, 1.0)),
+    # --- render markers --------------------------------------------------------------------
     P('render.markers_decimation', 0, 'publish hair/render_markers every n-th step (0 = never)',
       (0, 1000)),
     P('render.markers_max_strands', 2000, 'render strands drawn in hair/render_markers (evenly '
@@ -219,23 +49,21 @@ PARAMETERS = (
 )
 del P
 
+PARAMETERS = NODE_LOOP + SIM_PARAMETERS + NODE_OUTPUTS
 BY_NAME = {p.name: p for p in PARAMETERS}
+assert len(BY_NAME) == len(PARAMETERS), 'a parameter declared twice'
 
 
 def defaults() -> dict:
     """All parameters at their defaults, as a flat ``{name: value}`` dict."""
-    return {p.name: p.coerce(p.default) for p in PARAMETERS}
+    return _defaults(PARAMETERS)
 
 
 def validate(values: dict) -> dict:
     """Check a flat dict of overrides; return the full dict or raise ``ValueError``."""
-    merged = defaults()
-    for name, value in values.items():
-        if name not in BY_NAME:
-            raise ValueError(f"unknown parameter '{name}'")
-        param = BY_NAME[name]
-        reason = param.check(value)
-        if reason is not None:
-            raise ValueError(reason)
-        merged[name] = param.coerce(value)
-    return merged
+    return _validate(values, BY_NAME)
+
+
+def simulator_values(values: dict) -> dict:
+    """The simulator's parameters among a flat dict of the node's (for ``SimConfig``)."""
+    return {name: value for name, value in values.items() if name in SIM_BY_NAME}

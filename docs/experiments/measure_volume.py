@@ -25,7 +25,7 @@ from wethair_ros.sim.volume import compare, relative_error, VolumePass  # noqa: 
 def shaken_scalp(strands=1000, particles=32, steps=60, dt=1.0 / 60):
     """The simulator after ``steps`` of the vigorous shake."""
     sim = HairSimulator({'groom.strands': strands, 'groom.particles_per_strand': particles,
-                         'wetness.initial': 1.0, 'rerun.mode': 'none'})
+                         'wetness.initial': 1.0})
     for k in range(steps):
         sim.set_head_pose(*vigorous_pose((k + 1) * dt))
         sim.step(dt)

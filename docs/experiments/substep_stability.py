@@ -16,7 +16,6 @@ import sys
 import numpy as np
 
 sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[2]))
-from wethair_ros import parameters  # noqa: E402
 from wethair_ros.sim.simulator import HairSimulator  # noqa: E402
 
 SUBSTEP_MS = (16.7, 8.3, 4.2, 2.1, 1.04, 0.52)
@@ -27,11 +26,8 @@ SUBSTEPS = 2
 def resting_speed_p99(strands, particles, substep_ms, s_damp, seconds):
     """99th percentile particle speed (m/s) after ``seconds`` on the still head."""
     rate = 1e3 / substep_ms / SUBSTEPS
-    params = parameters.defaults()
-    params.update({'groom.strands': strands, 'groom.particles_per_strand': particles,
-                   'rate_hz': rate, 'substeps': SUBSTEPS, 'dynamics.s_damp': s_damp,
-                   'rerun.mode': 'none'})
-    sim = HairSimulator(params)
+    sim = HairSimulator({'groom.strands': strands, 'groom.particles_per_strand': particles,
+                         'substeps': SUBSTEPS, 'dynamics.s_damp': s_damp})
     before = sim.state.x.copy()
     for _ in range(max(1, int(rate * seconds))):
         before[:] = sim.state.x

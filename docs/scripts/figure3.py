@@ -30,9 +30,8 @@ SNAPSHOTS = (0, 3, 6, 30, 600)       # steps: 0, 0.05, 0.1, 0.5, 10 s
 def scene(wetness):
     """The shipped two-strand scene at ``wetness``."""
     shipped = yaml.safe_load((REPO / 'config' / 'two_strands.yaml').read_text())
-    values = {k: v for k, v in shipped['/**']['ros__parameters'].items()
-              if k in parameters.BY_NAME}
-    return HairSimulator({**values, 'wetness.initial': wetness, 'rerun.mode': 'none'})
+    values = parameters.simulator_values(shipped['/**']['ros__parameters'])
+    return HairSimulator({**values, 'wetness.initial': wetness})
 
 
 def run(wetness, steps=600):

@@ -49,7 +49,7 @@ def run(strands, particles, seconds, wetness=1.0, extra=None, groom='scalp'):
     """Wet hair under motion; refined counts per half over the last second, and the sim."""
     sim = HairSimulator({'groom.kind': groom, 'groom.strands': strands,
                          'groom.particles_per_strand': particles, 'wetness.initial': wetness,
-                         'render.strands_per_guide': 0, 'rerun.mode': 'none', **(extra or {})})
+                         'render.strands_per_guide': 0, **(extra or {})})
     head_shake, head_nod = shake(25.0, 0.8), nod(10.0, 0.5)
     steps = int(seconds / DT)
     upper = lower = 0

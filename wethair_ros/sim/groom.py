@@ -177,43 +177,38 @@ def bundle(n_strands, particles, length, head_radius, disc_radius=0.02, hair_rad
     return Groom(np.concatenate(strands), offsets, counts, collide_with_head=True)
 
 
-def from_params(params):
-    """The groom named by the flat parameter dict (see ``wethair_ros.parameters``)."""
-    kind = params['groom.kind']
-    m = params['groom.particles_per_strand']
-    if kind == 'two_strands':
-        return two_strands(particles=m, length=params['groom.length'])
-    if kind == 'scalp':
-        return scalp_cap(params['groom.strands'], m, params['groom.length'],
-                         params['head.radius'], params['head.scale_x'], params['head.scale_y'],
-                         params['groom.cap_angle_deg'], params['groom.hair_radius'],
-                         params['groom.curl_radius'], params['groom.curl_turns'],
-                         params['groom.seed'])
-    if kind == 'bundle':
-        return bundle(params['groom.strands'], m, params['groom.length'], params['head.radius'],
-                      params['groom.bundle_radius'], params['groom.hair_radius'],
-                      params['groom.seed'])
-    if is_file(params):
-        return file_groom(params)
-    raise ValueError(f"unknown groom.kind '{kind}'")
+def from_config(config):
+    """The groom a ``SimConfig`` names (``config.groom.kind`` and the rest of ``groom.*``)."""
+    g, head = config.groom, config.head
+    m = g.particles_per_strand
+    if g.kind == 'two_strands':
+        return two_strands(particles=m, length=g.length)
+    if g.kind == 'scalp':
+        return scalp_cap(g.strands, m, g.length, head.radius, head.scale_x, head.scale_y,
+                         g.cap_angle_deg, g.hair_radius, g.curl_radius, g.curl_turns, g.seed)
+    if g.kind == 'bundle':
+        return bundle(g.strands, m, g.length, head.radius, g.bundle_radius, g.hair_radius,
+                      g.seed)
+    if is_file(config):
+        return file_groom(config)
+    raise ValueError(f"unknown groom.kind '{g.kind}'")
 
 
-def is_file(params):
+def is_file(config):
     """Whether the groom comes from ``groom.file``."""
-    return params['groom.kind'] in ('file', 'usd')
+    return config.groom.kind in ('file', 'usd')
 
 
-def is_usd(params):
+def is_usd(config):
     """Whether the groom is read from a USD file (kind ``usd``, or ``file`` named .usd*)."""
-    name = params['groom.file'].lower()
-    return params['groom.kind'] == 'usd' or (params['groom.kind'] == 'file'
-                                             and name.endswith(USD_EXTENSIONS))
+    g = config.groom
+    return g.kind == 'usd' or (g.kind == 'file' and g.file.lower().endswith(USD_EXTENSIONS))
 
 
 USD_EXTENSIONS = ('.usd', '.usda', '.usdc', '.usdz')
 
 
-def file_groom(params):
+def file_groom(config):
     """The groom of ``groom.file`` (.hair or USD), placed on the head and resampled.
 
     A .hair file's units and up axis are ``groom.file_scale`` and ``groom.file_up_axis``; a
@@ -221,25 +216,21 @@ def file_groom(params):
     (``placement.place``), at most ``groom.strands`` strands evenly picked, and every strand
     resampled by ``groom.segment_length`` (0: ``groom.particles_per_strand`` each).
     """
-    path = params['groom.file']
-    if is_usd(params):
+    g, head = config.groom, config.head
+    if is_usd(config):
         from .usdfile import read_usd_curves
-        strands, scale, up_axis = read_usd_curves(path)
+        strands, scale, up_axis = read_usd_curves(g.file)
     else:
         from .hairfile import read_hair
-        strands, scale, up_axis = read_hair(path), params['groom.file_scale'], \
-            params['groom.file_up_axis']
-    axes = params['head.radius'] * np.array([params['head.scale_x'], params['head.scale_y'], 1.0])
-    placed, placement = placing.place(strands, axes, params['groom.hair_radius'],
-                                      fit=params['groom.file_fit'], scale=scale,
-                                      offset=params['groom.file_offset'], up_axis=up_axis)
-    groom = sampled_groom(placed, path, params['groom.strands'],
-                          params['groom.segment_length'], params['groom.particles_per_strand'],
+        strands, scale, up_axis = read_hair(g.file), g.file_scale, g.file_up_axis
+    axes = head.radius * np.array([head.scale_x, head.scale_y, 1.0])
+    placed, placement = placing.place(strands, axes, g.hair_radius, fit=g.file_fit, scale=scale,
+                                      offset=g.file_offset, up_axis=up_axis)
+    groom = sampled_groom(placed, g.file, g.strands, g.segment_length, g.particles_per_strand,
                           placement)
     is_root = np.zeros(len(groom.rest_local), dtype=bool)
     is_root[groom.strand_offset] = True
-    placement.pushed_out = placing.push_out(groom.rest_local, is_root,
-                                            axes + params['groom.hair_radius'])
+    placement.pushed_out = placing.push_out(groom.rest_local, is_root, axes + g.hair_radius)
     return groom
 
 

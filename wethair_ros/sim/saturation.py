@@ -52,7 +52,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
-from .. import parameters
+from .config import SimConfig
 from .state import ABSORBED, CLAMPED, DRIPPED, EVAPORATED
 
 CFL = 0.5             # fraction of the positivity limit one transport substep may use
@@ -74,11 +74,10 @@ class WetnessRates(NamedTuple):
     damping_gain: float
 
     @classmethod
-    def from_params(cls, params=None):
-        """Rates from a flat parameter dict (missing names take their defaults)."""
-        values = parameters.defaults()
-        values.update(params or {})
-        return cls(*(float(values['wetness.' + name]) for name in cls._fields))
+    def from_config(cls, config=None):
+        """Rates from a ``SimConfig``'s ``wetness`` (default: the defaults)."""
+        wetness = (config or SimConfig()).wetness
+        return cls(*(float(getattr(wetness, name)) for name in cls._fields))
 
 
 # --- exact local solution: absorption toward the target and evaporation -----------------------

@@ -21,7 +21,8 @@ from . import dftl
 from .adaptive import AdaptiveSampler
 from .cohesion import CohesionPass, VolumeCohesionPass
 from .density import capped_rho, DensityPass
-from .groom import from_params as groom_from_params
+from .config import SimConfig, SIM_BY_NAME
+from .groom import from_config as groom_from_config
 from .head import Head
 from .model import HairModel
 from .render_strands import RenderStrands
@@ -30,7 +31,6 @@ from .saturation import SaturationPass, WetnessRates
 from .separation import StrandSeparation
 from .state import HairState
 from .volume import VolumePass
-from .. import parameters
 
 MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of hair)
 # interactions: how eqs. 1 and 3 between strands are evaluated.
@@ -48,14 +48,15 @@ def kernel_threads(requested):
 class HairSimulator:
     """Wet hair on a moving head. Not thread-safe; one owner calls it."""
 
-    def __init__(self, params=None, groom=None):
-        self.params = parameters.validate(params or {})
-        p = self.params
-        self.groom = groom if groom is not None else groom_from_params(p)
+    def __init__(self, config=None, groom=None):
+        """``config``: a ``SimConfig``, or a flat dict of parameter overrides for one."""
+        self.config = config if isinstance(config, SimConfig) else SimConfig.from_flat(config)
+        c = self.config
+        self.groom = groom if groom is not None else groom_from_config(c)
         self.model = HairModel(self.groom.rest_local, self.groom.strand_offset,
-                               self.groom.strand_count, p['groom.hair_radius'], MASS_DRY)
+                               self.groom.strand_count, c.groom.hair_radius, MASS_DRY)
         self.state = HairState(self.model)
-        self.head = Head(p['head.radius'], p['head.scale_x'], p['head.scale_y'],
+        self.head = Head(c.head.radius, c.head.scale_x, c.head.scale_y,
                          pose=self.state.head_pose)
         n, s = self.state.n, self.state.n_strands
         self._stiffness_profile = np.empty(n)
@@ -68,20 +69,20 @@ class HairSimulator:
         self._rho = np.zeros(n)
         self.stage_ms = dict.fromkeys(STAGES, 0.0)
         self.step_ms = 0.0
-        self.state.wetness_target = p['wetness.initial']
+        self.state.wetness_target = c.wetness.initial
         self.water = SaturationPass(self.state)
         st = self.state
-        st.saturation[:] = self.wetness_target * st.arc ** p['wetness.tip_exponent']
+        st.saturation[:] = self.wetness_target * st.arc ** c.wetness.tip_exponent
         self.density_pass = self.cohesion = None   # made by _apply_params (interactions)
         self.separation = StrandSeparation(st)
         self.exchange = WaterExchange(st)
-        self.sampler = AdaptiveSampler(n, s, p['adaptive.max_per_segment'], p['adaptive.budget'],
+        self.sampler = AdaptiveSampler(n, s, c.adaptive.max_per_segment, c.adaptive.budget,
                                        was_refined=st.was_refined)
         self.output = None
         # Render strands: drawn around the guides from their state, never fed back (no physics).
-        per_guide = p['render.strands_per_guide']
+        per_guide = c.render.strands_per_guide
         self.render = RenderStrands.for_state(
-            st, per_guide, p['groom.seed'], self.head.semi_axes + p['groom.hair_radius']
+            st, per_guide, c.groom.seed, self.head.semi_axes + c.groom.hair_radius
             if self.groom.collide_with_head else None) if per_guide else None
         self.render_ms = 0.0
         self._apply_params()
@@ -142,36 +143,41 @@ class HairSimulator:
             raise ValueError(f'wetness must be in [0, 1], got {value}')
         self.state.wetness_target = value
 
+    @property
+    def params(self):
+        """The configuration as a flat ``{name: value}`` dict (a copy)."""
+        return self.config.flat()
+
     def update_params(self, changes):
-        """Apply live parameter changes (validated; read-only ones are refused)."""
+        """Apply live parameter changes, a flat dict (validated; read-only ones are refused)."""
         for name in changes:
-            if parameters.BY_NAME[name].read_only if name in parameters.BY_NAME else False:
+            if name in SIM_BY_NAME and SIM_BY_NAME[name].read_only:
                 raise ValueError(f"parameter '{name}' is read-only")
-        self.params = parameters.validate({**self.params, **changes})
+        self.config = self.config.replace(changes)
         self._apply_params()
 
     def _apply_params(self):
-        p = self.params
+        c = self.config
         st = self.state
-        self._stiffness_profile[:] = (p['dynamics.stiffness_tip']
-                                      + (p['dynamics.stiffness_root']
-                                         - p['dynamics.stiffness_tip'])
-                                      * (1.0 - st.arc) ** p['dynamics.stiffness_exponent'])
+        self._stiffness_profile[:] = (c.dynamics.stiffness_tip
+                                      + (c.dynamics.stiffness_root
+                                         - c.dynamics.stiffness_tip)
+                                      * (1.0 - st.arc) ** c.dynamics.stiffness_exponent)
         # Gravity drives the flow of water toward the tips; no gravity, no flow.
-        rates = WetnessRates.from_params(p)
+        rates = WetnessRates.from_config(c)
         self._rates = rates._replace(
-            gravity_flow=rates.gravity_flow * p['dynamics.gravity'] / 9.81)
-        self._collision_axes = self.head.semi_axes + p['groom.hair_radius']
-        self.threads = kernel_threads(p['threads'])
+            gravity_flow=rates.gravity_flow * c.dynamics.gravity / 9.81)
+        self._collision_axes = self.head.semi_axes + c.groom.hair_radius
+        self.threads = kernel_threads(c.threads)
         self._collide = bool(self.groom.collide_with_head)
-        h = p['density.alpha'] * st.d0
-        method = p['interactions']
+        h = c.density.alpha * st.d0
+        method = c.interactions
         if getattr(self.density_pass, 'method', None) != method:
             self.density_pass = DENSITY_PASSES[method](st, h)
         elif self.density_pass.h != h:
             self.density_pass.set_support(st, h)
-        eq1 = dict(h=p['cohesion.h'], kernel=p['cohesion.kernel'], delta=p['cohesion.delta'],
-                   u_atten=p['cohesion.u_atten'], s_mean=p['cohesion.s_mean'])
+        eq1 = dict(h=c.cohesion.h, kernel=c.cohesion.kernel, delta=c.cohesion.delta,
+                   u_atten=c.cohesion.u_atten, s_mean=c.cohesion.s_mean)
         if getattr(self.cohesion, 'method', None) != method:
             self.cohesion = COHESION_PASSES[method](st, **eq1)
         else:
@@ -207,7 +213,7 @@ class HairSimulator:
         if not (dt > 0.0 and np.isfinite(dt)):
             raise ValueError(f'dt must be positive and finite, got {dt}')
         if substeps is None:
-            substeps = len(self.head.path) if self.head.path else self.params['substeps']
+            substeps = len(self.head.path) if self.head.path else self.config.substeps
         if not (isinstance(substeps, (int, np.integer)) and substeps >= 1):
             raise ValueError(f'substeps must be an integer >= 1, got {substeps!r}')
         if self.head.path is not None and len(self.head.path) != substeps:
@@ -265,41 +271,41 @@ class HairSimulator:
         The density of the last step's end (the particles have not moved since), capped.
         """
         st = self.state
-        if not (self.params['cohesion.enabled'] and st.saturation.max() > 0.0):
+        if not (self.config.cohesion.enabled and st.saturation.max() > 0.0):
             return False
-        capped_rho(self.density_pass.rho_cohesion, st.mass, self.params['cohesion.rho_max'],
+        capped_rho(self.density_pass.rho_cohesion, st.mass, self.config.cohesion.rho_max,
                    self._rho)
         return True
 
     def _saturation(self, dt):
         """Water between touching strands, then along strands, absorption, drying, drips."""
         st = self.state
-        rate = self.params['wetness.diffusion_across']
+        rate = self.config.wetness.diffusion_across
         if rate > 0.0 and st.saturation.max() > 0.0:
             self.exchange.run(st, dt, rate, self.water.water_capacity)
         self.water.run(st, self.wetness_target, dt, self._rates)
 
     def _dynamics(self, dt):
         """DFTL substeps (docs/method.md §1) with the head moving from its pose to the target."""
-        p, st = self.params, self.state
+        c, st = self.config, self.state
         substeps = self._substeps
         h = dt / substeps
-        separate = p['collision.strands']
+        separate = c.collision.strands
         cohesive = self._cohesion_density()
         self.stage_ms['cohesion'] = 0.0
         # Wet hair is stiffer and more damped (docs/method.md §4), smoothly with saturation.
         np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
         np.minimum(self._stiffness, 0.999, out=self._stiffness)
-        np.multiply(self.water.damping_scale, p['dynamics.damping'], out=self._damping)
+        np.multiply(self.water.damping_scale, c.dynamics.damping, out=self._damping)
         dftl.substep_factors(self._stiffness, self._damping, h, self._keep, self._bend)
-        follow = dftl.internal_friction(p['dynamics.internal_friction'], h)
+        follow = dftl.internal_friction(c.dynamics.internal_friction, h)
         for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
             dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._bend,
                          self._keep, follow, st.strand_offset, st.strand_count, rot, trans, h,
-                         p['dynamics.gravity'])
+                         c.dynamics.gravity)
             if cohesive:
                 t0 = time.perf_counter()
-                self.cohesion.attract(st.p, st, self._rho, h, p['cohesion.drag'],
+                self.cohesion.attract(st.p, st, self._rho, h, c.cohesion.drag,
                                       frame=(rot, trans))
                 self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
             if separate:
@@ -310,13 +316,13 @@ class HairSimulator:
             dftl.update_velocities(st.x, st.v, st.p, st.correction, st.contact,
                                    st.strand_offset, st.strand_count, rot, trans, rot_prev,
                                    trans_prev, self._collision_axes, h,
-                                   p['dynamics.s_damp'], p['head.friction'])
+                                   c.dynamics.s_damp, c.head.friction)
 
     def _guard(self):
         st = self.state
         dftl.reset_bad_strands(st.x, st.v, st.strand_offset, st.strand_count, st.rest_local,
                                self.head.matrix(), self.head.position,
-                               self.params['dynamics.max_speed'], self._bad)
+                               self.config.dynamics.max_speed, self._bad)
         np.isfinite(st.saturation, out=self._finite)
         if not self._finite.all():
             self._reset_bad_water()
@@ -329,22 +335,22 @@ class HairSimulator:
 
         Left alone, a NaN there would make the strand's mass NaN and reset it every step.
         """
-        st, p = self.state, self.params
+        st, c = self.state, self.config
         bad_water = np.zeros_like(self._bad)
         bad_water[st.strand[~self._finite]] = True
         self._bad |= bad_water
         wet = bad_water[st.strand]
-        st.saturation[wet] = self.wetness_target * st.arc[wet] ** p['wetness.tip_exponent']
-        st.mass[wet] = st.mass_dry[wet] * (1.0 + p['wetness.mass_gain'] * st.saturation[wet])
+        st.saturation[wet] = self.wetness_target * st.arc[wet] ** c.wetness.tip_exponent
+        st.mass[wet] = st.mass_dry[wet] * (1.0 + c.wetness.mass_gain * st.saturation[wet])
         st.update_inverse_mass()
 
     def _refine(self):
         """Adaptive sampling (paper II.2): guides + Bezier particles where wet strands bend."""
-        p, st = self.params, self.state
+        c, st = self.config, self.state
         self.output = self.sampler.run(
             st.x, st.v, st.saturation, st.density_other, st.strand_offset, st.strand_count,
-            angle_deg=p['adaptive.angle_deg'], hysteresis_deg=p['adaptive.hysteresis_deg'],
-            max_per_segment=p['adaptive.max_per_segment'], enabled=p['adaptive.enabled'],
+            angle_deg=c.adaptive.angle_deg, hysteresis_deg=c.adaptive.hysteresis_deg,
+            max_per_segment=c.adaptive.max_per_segment, enabled=c.adaptive.enabled,
             density=st.density)
 
     def _render(self):
@@ -355,7 +361,7 @@ class HairSimulator:
         st = self.state
         self.render.build(st.x, st.saturation, st.strand_offset, st.strand_count,
                           self.head.matrix(), self.head.position, self._collision_axes,
-                          self._collide, self.params['render.gather'])
+                          self._collide, self.config.render.gather)
         self.render_ms = (time.perf_counter() - t0) * 1e3
 
     # --- outputs ------------------------------------------------------------------------------

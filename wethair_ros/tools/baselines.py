@@ -95,7 +95,7 @@ class Constants:
 
 def clone_simulator(sim):
     """A new simulator with ``sim``'s parameters, groom and current state (a deep copy)."""
-    twin = HairSimulator(sim.params, groom=sim.groom)
+    twin = HairSimulator(sim.config, groom=sim.groom)
     twin.restore(sim.snapshot())
     return twin
 

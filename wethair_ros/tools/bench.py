@@ -52,6 +52,7 @@ import tracemalloc
 import numpy as np
 
 from . import baselines
+from .. import parameters
 from ..interface import diagnostic_values
 from .processes import child_env, stop_process
 from ..sim.adaptive import max_turn_angle
@@ -64,7 +65,7 @@ NEIGHBOUR_STAGES = ('cohesion', 'neighbours', 'density')
 MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
 
 # Every scene soaked (wetness 1) with the head moving.
-HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0, 'rerun.mode': 'none'}
+HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0}
 
 
 def scalp(strands, particles):
@@ -221,7 +222,7 @@ def time_messages(sim, motion, settings, tmpdir):
                             marker_count)
     from ..rerun_log import RerunLogger
 
-    p = sim.params
+    p = parameters.validate(sim.params)    # the node's values for the rest: its defaults
     stamp = Time(sec=1, nanosec=0)
     previous = marker_count(sim.state.n_strands, p['markers.max_strands'])
     rec = RerunLogger(mode='file', path=os.path.join(tmpdir, 'bench.rrd'), decimation=1,

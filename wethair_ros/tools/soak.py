@@ -46,7 +46,8 @@ from wethair_ros import parameters
 from wethair_ros.interface import diagnostic_values
 from wethair_ros.messages import decode_point_cloud
 from wethair_ros.tools.processes import child_env, stop_process
-from wethair_ros.sim.groom import from_params as groom_from_params
+from wethair_ros.sim.config import SimConfig
+from wethair_ros.sim.groom import from_config as groom_from_config
 from wethair_ros.sim.transforms import quat_from_axis_angle
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -431,8 +432,7 @@ def soak(args):
     print(f'soak: {args.strands} x {args.particles} at {args.rate:g} Hz for {args.minutes:g} '
           f'min, poses {args.pose_hz:g} Hz, wetness {args.wetness_hz:g} Hz, wetness cycle '
           f'{args.wetness_period:g} s, warm-up {warmup:g} s, logs in {workdir}', flush=True)
-    groom = groom_from_params(parameters.validate(
-        {k: v for k, v in node_params.items() if k.startswith('groom.')}))
+    groom = groom_from_config(SimConfig.from_flat(parameters.simulator_values(node_params)))
     sys.setswitchinterval(5e-4)     # the publisher thread must not wait 5 ms for the GIL
     node = start_node(node_params, args.domain, workdir / 'node.log')
     publisher = listener = None
