@@ -250,13 +250,16 @@ def _layout_kernel(accept_k, strand_offset, strand_count, block_start, curve_sta
 
 
 @njit(cache=True)
-def _write_point(dst, x, v, sat, rho, i0, i1, i2, w0, w1, w2, out_x, out_v, out_s, out_rho):
-    """Blend three guides into output particle ``dst``."""
+def _write_point(dst, x, v, sat, rho, i0, i1, i2, w0, w1, w2, strand, refined, out_x, out_v,
+                 out_s, out_rho, out_strand, out_refined):
+    """Blend three guides into output particle ``dst`` of ``strand`` (``refined``: 1 or 0)."""
     for d in range(3):
         out_x[dst, d] = w0 * x[i0, d] + w1 * x[i1, d] + w2 * x[i2, d]
         out_v[dst, d] = w0 * v[i0, d] + w1 * v[i1, d] + w2 * v[i2, d]
     out_s[dst] = w0 * sat[i0] + w1 * sat[i1] + w2 * sat[i2]
     out_rho[dst] = w0 * rho[i0] + w1 * rho[i1] + w2 * rho[i2]
+    out_strand[dst] = strand
+    out_refined[dst] = refined
 
 
 @njit(cache=True, parallel=True)
@@ -273,10 +276,8 @@ def _fill_kernel(x, v, sat, rho, strand_offset, strand_count, accept_k, block_st
             k = accept_k[i]
             was_refined[i] = k > 0
             if k == 0:
-                _write_point(p, x, v, sat, rho, i, i, i, 1.0, 0.0, 0.0,
-                             out_x, out_v, out_s, out_rho)
-                out_strand[p] = s
-                out_refined[p] = 0
+                _write_point(p, x, v, sat, rho, i, i, i, 1.0, 0.0, 0.0, s, 0,
+                             out_x, out_v, out_s, out_rho, out_strand, out_refined)
                 curve_index[q] = p
                 p += 1
                 q += 1
@@ -284,27 +285,21 @@ def _fill_kernel(x, v, sat, rho, strand_offset, strand_count, accept_k, block_st
                 before = k // 2   # samples with t < 1/2 come before the guide
                 for j in range(1, k + 1):
                     if j == before + 1:
-                        _write_point(p, x, v, sat, rho, i, i, i, 1.0, 0.0, 0.0,
-                                     out_x, out_v, out_s, out_rho)
-                        out_strand[p] = s
-                        out_refined[p] = 0
+                        _write_point(p, x, v, sat, rho, i, i, i, 1.0, 0.0, 0.0, s, 0,
+                                     out_x, out_v, out_s, out_rho, out_strand, out_refined)
                         p += 1
                     t = j / (k + 1.0)
                     w_prev = 0.5 * (1.0 - t) ** 2
                     w_next = 0.5 * t ** 2
                     _write_point(p, x, v, sat, rho, i - 1, i, i + 1,
-                                 w_prev, 1.0 - w_prev - w_next, w_next,
-                                 out_x, out_v, out_s, out_rho)
-                    out_strand[p] = s
-                    out_refined[p] = 1
+                                 w_prev, 1.0 - w_prev - w_next, w_next, s, 1,
+                                 out_x, out_v, out_s, out_rho, out_strand, out_refined)
                     curve_index[q] = p
                     p += 1
                     q += 1
             if i < o + c - 1 and (k > 0 or accept_k[i + 1] > 0):
-                _write_point(p, x, v, sat, rho, i, i + 1, i, 0.5, 0.5, 0.0,
-                             out_x, out_v, out_s, out_rho)
-                out_strand[p] = s
-                out_refined[p] = 1
+                _write_point(p, x, v, sat, rho, i, i + 1, i, 0.5, 0.5, 0.0, s, 1,
+                             out_x, out_v, out_s, out_rho, out_strand, out_refined)
                 curve_index[q] = p
 
 

@@ -198,14 +198,7 @@ def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, ui, vi, wwi, lo, hi, r
     that would drop the fast-math flags and the vectorisation.
     """
     pair_mean = s_global < 0.0
-    fx = 0.0
-    fy = 0.0
-    fz = 0.0
-    stiff = 0.0
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
-    c_sum = 0.0
+    fx = fy = fz = stiff = gx = gy = gz = c_sum = 0.0
     for t in range(runs):
         for kk in range(np.uint64(lo[t]), np.uint64(hi[t])):
             dx = xi - sx[kk]
@@ -243,14 +236,7 @@ def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w
     """``_shifted_pull`` in any reading of eq. 2, for sorted particle ``k`` (scalar)."""
     inv_h = 1.0 / h
     norm = 32.0 * inv_h * inv_h * inv_h
-    fx = 0.0
-    fy = 0.0
-    fz = 0.0
-    stiff = 0.0
-    gx = 0.0
-    gy = 0.0
-    gz = 0.0
-    c_sum = 0.0
+    fx = fy = fz = stiff = gx = gy = gz = c_sum = 0.0
     for t in range(runs):
         for kk in range(lo[t], hi[t]):
             dx = sx[k] - sx[kk]
