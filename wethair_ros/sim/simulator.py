@@ -45,6 +45,13 @@ def kernel_threads(requested):
     return available if requested <= 0 else min(int(requested), available)
 
 
+def _state_field(name, doc, settable=True):
+    """A property of the simulator that is a number kept in its state."""
+    return property(lambda sim: getattr(sim.state, name),
+                    (lambda sim, value: setattr(sim.state, name, value)) if settable else None,
+                    doc=doc)
+
+
 class HairSimulator:
     """Wet hair on a moving head. Not thread-safe; one owner calls it."""
 
@@ -89,17 +96,11 @@ class HairSimulator:
         self.reset()
 
     # --- the state's clock and inputs, read and set through the simulator ----------------------
-    steps = property(lambda self: self.state.steps,
-                     lambda self, value: setattr(self.state, 'steps', value),
-                     doc='Steps taken.')
-    sim_time = property(lambda self: self.state.sim_time,
-                        lambda self, value: setattr(self.state, 'sim_time', value),
-                        doc='Simulated seconds.')
-    strand_resets = property(lambda self: self.state.strand_resets,
-                             lambda self, value: setattr(self.state, 'strand_resets', value),
-                             doc='Strands put back to rest by the fault guard so far.')
-    wetness_target = property(lambda self: self.state.wetness_target,
-                              doc='The wetness the hair moves toward (``set_wetness``).')
+    steps = _state_field('steps', 'Steps taken.')
+    sim_time = _state_field('sim_time', 'Simulated seconds.')
+    strand_resets = _state_field('strand_resets', 'Strands put back to rest by the fault guard.')
+    wetness_target = _state_field('wetness_target', 'The wetness the hair moves toward '
+                                  '(``set_wetness``).', settable=False)
 
     def snapshot(self):
         """A copy of the simulation's state (``restore`` goes back to it)."""
