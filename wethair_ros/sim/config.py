@@ -205,7 +205,7 @@ def validate(values: dict, by_name=None) -> dict:
     ``by_name``: the table to check against (default: the simulator's).
     """
     by_name = SIM_BY_NAME if by_name is None else by_name
-    merged = {name: p.coerce(p.default) for name, p in by_name.items()}
+    merged = defaults(by_name.values())
     for name, value in values.items():
         if name not in by_name:
             raise ValueError(f"unknown parameter '{name}'")

@@ -10,6 +10,7 @@ from collections import deque
 
 import numpy as np
 
+from .state import HEAD_NOW, HEAD_TARGET
 from .transforms import quat_normalize, quat_slerp, quat_to_matrix
 
 
@@ -41,7 +42,8 @@ class Head:
     """Pose of the head now (end of the last step) and the pose it moves to next.
 
     The two poses live in ``pose`` (2, 7) (a ``HairState.head_pose``, so that they are part of
-    the simulation's state): rows now and target, each position then unit quaternion.
+    the simulation's state): rows ``HEAD_NOW`` and ``HEAD_TARGET``, each position then unit
+    quaternion.
     """
 
     def __init__(self, radius, scale_x=1.0, scale_y=1.0, pose=None):
@@ -49,10 +51,11 @@ class Head:
         self.pose = np.array([[0.0] * 6 + [1.0]] * 2) if pose is None else pose
         self.path = None      # poses at the end of each substep of the next step, or None
 
-    position = _pose_view(0, slice(0, 3), 'Position now (a view into ``pose``).')
-    quaternion = _pose_view(0, slice(3, 7), 'Orientation now (x, y, z, w; a view).')
-    target_position = _pose_view(1, slice(0, 3), 'Position at the end of the next step (a view).')
-    target_quaternion = _pose_view(1, slice(3, 7),
+    position = _pose_view(HEAD_NOW, slice(0, 3), 'Position now (a view into ``pose``).')
+    quaternion = _pose_view(HEAD_NOW, slice(3, 7), 'Orientation now (x, y, z, w; a view).')
+    target_position = _pose_view(HEAD_TARGET, slice(0, 3),
+                                 'Position at the end of the next step (a view).')
+    target_quaternion = _pose_view(HEAD_TARGET, slice(3, 7),
                                    'Orientation at the end of the next step (a view).')
 
     def set_target(self, position, quaternion):
@@ -60,12 +63,12 @@ class Head:
         self._set_target(*checked_pose(position, quaternion))
 
     def _set_target(self, position, quaternion):
-        self.pose[1, :3] = position
-        self.pose[1, 3:] = quaternion
+        self.pose[HEAD_TARGET, :3] = position
+        self.pose[HEAD_TARGET, 3:] = quaternion
 
     def jump_to_target(self):
         """Make the target the current pose (no motion in between)."""
-        self.pose[0] = self.pose[1]
+        self.pose[HEAD_NOW] = self.pose[HEAD_TARGET]
 
     def set_path(self, positions, quaternions):
         """Poses the head passes at the end of each substep of the next step (validated).

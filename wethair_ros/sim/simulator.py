@@ -147,7 +147,7 @@ class HairSimulator:
     @property
     def params(self):
         """The configuration as a flat ``{name: value}`` dict (a copy)."""
-        return self.config.flat()
+        return dict(self._flat)
 
     def update_params(self, changes):
         """Apply live parameter changes, a flat dict (validated; read-only ones are refused)."""
@@ -159,6 +159,7 @@ class HairSimulator:
 
     def _apply_params(self):
         c = self.config
+        self._flat = c.flat()
         st = self.state
         self._stiffness_profile[:] = (c.dynamics.stiffness_tip
                                       + (c.dynamics.stiffness_root
