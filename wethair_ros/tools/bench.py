@@ -4,9 +4,10 @@ For every scene (the paper's two strands; scalp caps of 500 x 16, 1000 x 32 and 
 head radius 0.1 m, hair 0.25 m, soaked, head shaking 20 deg at 1 Hz; or ``--strands/
 --particles``):
 
-* the full simulation step and each stage the simulator times (``HairSimulator.stage_ms``,
-  read as the simulator names them), median and p10-p90 over the timed steps, after warm-up
-  steps (numba compile or cache load, hair set in motion);
+* the full simulation step (1/60 s in one DFTL substep, ``SUBSTEPS``) and each stage the
+  simulator times (``HairSimulator.stage_ms``, read as the simulator names them), median and
+  p10-p90 over the timed steps, after warm-up steps (numba compile or cache load, hair set in
+  motion);
 * the render strands (built after each step, timed apart from it: ``HairSimulator.render_ms``;
   20 per guide at 1000 x 32, the issue's 20,000 x 32) and their ``hair/render_markers``;
 * building the ``hair/points`` PointCloud2 and the ``hair/markers`` MarkerArray (the CDR bytes
@@ -64,8 +65,10 @@ DT = 1.0 / 60.0
 NEIGHBOUR_STAGES = ('cohesion', 'neighbours', 'density')
 MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
 
-# Every scene soaked (wetness 1) with the head moving.
-HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0}
+# Every scene soaked (wetness 1) with the head moving, stepped at 60 Hz in one DFTL substep:
+# substeps of 1/60 s, as the shipped config's (30 Hz x 2), on which the physics tests hold too.
+SUBSTEPS = 1
+HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0, 'substeps': SUBSTEPS}
 
 
 def scalp(strands, particles):
@@ -656,7 +659,8 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None):
     params = {**scalp(strands, m), 'rate_hz': 60.0, 'rerun.mode': rerun_mode,
               'rerun.path': os.path.join(tmpdir, 'node.rrd')}
     result = {'strands': strands, 'particles_per_strand': m, 'rate_hz': 60.0,
-              'rerun_mode': rerun_mode, 'points_decimation': 1, 'markers_decimation': 2,
+              'substeps': params['substeps'], 'rerun_mode': rerun_mode,
+              'points_decimation': 1, 'markers_decimation': 2,
               'seconds': settings.node_seconds, 'domain_id': domain_id,
               'numba_threads': threads or int(os.environ.get('NUMBA_NUM_THREADS', 0))
               or os.cpu_count()}
@@ -756,6 +760,10 @@ def _section(report, title, note=''):
     return lines + ['']
 
 
+def _substeps(count):
+    return f"{count} DFTL substep{'s' if count != 1 else ''}"
+
+
 def markdown(report):
     """The report as Markdown: one table per concern, each with its command and machine."""
     m = report['machine']
@@ -767,8 +775,9 @@ def markdown(report):
         stages = []
         for s in scenes:
             stages += [k for k in s['stages_ms'] if k not in stages]
-        lines += _section(report, 'Simulation step', 'ms per step, median [p10-p90]; soaked '
-                          'hair, head shaking 20 deg at 1 Hz (two strands: circling).')
+        lines += _section(report, 'Simulation step', 'ms per step of 1/60 s in '
+                          f'{_substeps(SUBSTEPS)}, median [p10-p90]; soaked hair, head '
+                          'shaking 20 deg at 1 Hz (two strands: circling).')
         lines += ['| scene | guides | output particles | steps | step | '
                   + ' | '.join(stages) + ' |', '|---' * (5 + len(stages)) + '|']
         for s in scenes:
@@ -861,7 +870,8 @@ def markdown(report):
     if node:
         lines += _section(report, 'The node', f"`python -m wethair_ros.node` at "
                           f"{node['strands']} x {node['particles_per_strand']}, "
-                          f"{node['rate_hz']:g} Hz, driven by the pose player (shake), "
+                          f"{node['rate_hz']:g} Hz in {_substeps(node['substeps'])} a step, "
+                          'driven by the pose player (shake), '
                           f"hair/points every step, hair/markers every 2nd, Rerun "
                           f"{node['rerun_mode']}, measured {node.get('measured_s', 0):.0f} s; "
                           'first message: from process start to the first hair/points '
@@ -989,7 +999,7 @@ def run(args, command='python -m wethair_ros.tools.bench'):
         import numba
         numba.set_num_threads(max(1, min(args.threads, numba.config.NUMBA_NUM_THREADS)))
     report = {'command': command, 'quick': bool(args.quick), 'load_start': _load(),
-              'dt_s': DT, 'scenes': []}
+              'dt_s': DT, 'substeps': SUBSTEPS, 'scenes': []}
     with tempfile.TemporaryDirectory(prefix='wethair_bench_') as tmpdir:
         if not args.node_only:
             for name, (params, motion) in pick_scenes(args).items():
