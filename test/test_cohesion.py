@@ -14,7 +14,7 @@ from references import (cohesion_reference, exchange_across_strands_reference,
 from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, cohesion_kernel,
                                       kernel_c, kernel_support)
 from wethair_ros.sim.exchange import WaterExchange
-from wethair_ros.sim.separation import StrandSeparation
+from wethair_ros.sim.separation import SKIN, StrandSeparation
 from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
 from wethair_ros.sim.model import HairModel
@@ -292,6 +292,53 @@ def test_separation_rebuilds_its_contact_list_after_large_moves():
     inv_mass = np.where(st.is_root, 0.0, 1.0 / st.mass)
     ref = separate_strands_reference(st.x, st.strand, st.radius, inv_mass, 40)
     np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
+
+
+# --- the liquid bridges' drag over the contact list (interactions = volume) -----------------
+def bridged(gap=0.003, m=4, saturation=1.0):
+    """Two strands ``gap`` apart (within the contact list's reach), tips moved apart."""
+    st = two_strands(gap=gap, m=m, length=0.006 * (m - 1))
+    st.saturation[:] = saturation
+    p = st.x.copy()
+    tips = st.strand_offset + st.strand_count - 1
+    p[tips[0], 1] += 0.001                               # opposite displacements along y
+    p[tips[1], 1] -= 0.001
+    return st, p, tips
+
+
+@pytest.mark.parametrize('rate', [0.1, 1.0, 100.0])
+def test_bridge_drag_shrinks_a_pair_s_relative_motion_and_never_reverses_it(rate):
+    st, p, tips = bridged()
+    relative = p[tips[0]] - p[tips[1]]
+    mean = 0.5 * (p[tips[0]] + p[tips[1]])
+    StrandSeparation(st).run(p, st, iterations=0, drag=rate, pull=np.zeros_like(p))
+    after = p[tips[0]] - p[tips[1]]
+    # One pair: the relative displacement shrinks by 1 / (1 + 2 c), c = rate (1 - r^2/reach^2),
+    # r where the tips are (3 mm across, 2 mm apart along y).
+    reach = R + SKIN * R                                     # R = r_a + r_b
+    c = rate * (1.0 - (0.003 ** 2 + 0.002 ** 2) / reach ** 2)
+    np.testing.assert_allclose(after[1], relative[1] / (1.0 + 2.0 * c), rtol=1e-9)
+    np.testing.assert_allclose(0.5 * (p[tips[0]] + p[tips[1]]), mean, atol=1e-15)
+    assert after[1] > 0.0                                    # damped, not reversed
+
+
+def test_bridge_drag_leaves_a_common_motion_dry_strands_and_the_pull_alone():
+    st, p, tips = bridged()
+    p += [0.0, 0.0, 0.002]                                   # all move together as well
+    pull = np.zeros_like(p)
+    pull[tips] = p[tips] - st.x[tips] - [0.0, 0.0, 0.002]    # the tips' move was eq. 1's
+    q = p.copy()
+    StrandSeparation(st).run(q, st, iterations=0, drag=10.0, pull=pull)
+    np.testing.assert_allclose(q, p, rtol=0.0, atol=1e-15)
+    st_dry, p_dry, _ = bridged(saturation=0.0)
+    q = p_dry.copy()
+    StrandSeparation(st_dry).run(q, st_dry, iterations=0, drag=10.0, pull=np.zeros_like(q))
+    np.testing.assert_array_equal(q, p_dry)
+    # Beyond the list's reach nothing holds a bridge.
+    st_far, p_far, _ = bridged(gap=R + SKIN * R + 1e-4)
+    q = p_far.copy()
+    StrandSeparation(st_far).run(q, st_far, iterations=0, drag=10.0, pull=np.zeros_like(q))
+    np.testing.assert_array_equal(q, p_far)
 
 
 def test_coincident_particles_are_split():

@@ -43,16 +43,8 @@ def settle(config, rate_hz, substeps, interactions='pairs'):
     return sim, np.linalg.norm(st.x - st.x_prev, axis=1) / dt
 
 
-# The volume path (interactions = volume) with one substep of 1/30 s: about 2 % of the
-# particles, whole strands at the edge of a clump, keep swinging at ~8 mm/s (measured after 5 s;
-# at 1/60 .. 1/240 s substeps p99 is 0.1-4 mm/s). Not strict: the margin is small and the last
-# bits of the sums depend on the thread count.
-SWINGS = pytest.mark.xfail(strict=False, reason='the volume pull keeps some strands swinging '
-                           'at one substep of 1/30 s')
-VOLUME_CASES = [pytest.param('wethair', 30, 1, 'volume', marks=SWINGS),
-                ('wethair', 30, 2, 'volume'), ('wethair', 60, 1, 'volume'),
-                ('wethair', 60, 2, 'volume'), ('two_strands', 30, 2, 'volume'),
-                ('two_strands', 60, 1, 'volume')]
+VOLUME_CASES = ([('wethair', rate, sub, 'volume') for rate in (30, 60) for sub in (1, 2, 4)]
+                + [('two_strands', 30, 2, 'volume'), ('two_strands', 60, 1, 'volume')])
 
 
 @pytest.mark.parametrize('config, rate_hz, substeps, interactions', [

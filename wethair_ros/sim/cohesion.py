@@ -70,7 +70,7 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import CHUNKS, FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
-from .volume import axis_overlap, spline_slopes, VolumeGrid
+from .volume import axis_overlap, VolumeGrid
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -336,7 +336,6 @@ class _Eq1:
 
     def __init__(self, state, h, kernel, delta, u_atten, s_mean):
         self.delta_p = np.zeros((state.n, 3))   # the displacement of ``attract``
-        self.moved = np.zeros((state.n, 3))     # displacement in the substep so far (drag)
         self.drag = 0.0
         self.h = self.kernel = self.code = self.delta = self.u_atten = self.s_mean = None
         self.configure(state, h, kernel, delta, u_atten, s_mean)
@@ -377,7 +376,8 @@ class _Eq1:
         Evaluated on ``p`` every substep, after the prediction and before the minimum
         distance: the pull of the positions it acts on, never a stale force (a force computed
         once a step and held over the substeps adds energy every step), and never a move past
-        contact (see ``cohesion_pass``). ``frame``: as in ``forces``.
+        contact (see ``cohesion_pass``). ``drag``: the liquid bridges' rate (1/s), summed with
+        the pull where ``drags`` (the pair path). ``frame``: as in ``forces``.
         """
         self.drag = float(drag)
         if self._evaluate(p, state, rho, dt, self.delta_p, frame):
@@ -401,10 +401,12 @@ class CohesionPass(_Eq1):
     """Eq. 1 by exact pair sums (``interactions = pairs``): the paper's equation term by term."""
 
     method = 'pairs'    # interactions
+    drags = True        # attract's pair loop also sums the liquid bridges' drag
 
     def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair'):
         n = state.n
+        self.moved = np.zeros((n, 3))     # displacement in the substep so far (drag)
         self.grid = SpatialHash(n, 1.0, slabs=SLABS)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
@@ -440,10 +442,10 @@ class CohesionPass(_Eq1):
 
 
 # --- eq. 1 from a volume (interactions = volume) --------------------------------------------
-# Channels of the cohesion volume: eq. 1's rho, S rho, and for the bridges' drag sqrt(S) and
-# sqrt(S) u (a pair's drag weighs sqrt(S_i S_j): S for equal saturations, as the pair mean).
-RHO, SAT_RHO, WET, WET_UX, WET_UY, WET_UZ = range(6)
-VOLUME_CHANNELS = 6
+# Channels of the cohesion volume: eq. 1's rho and S rho. (The liquid bridges' drag acts over
+# the contact list of the minimum distance on this path: ``separation.bridge_drag``.)
+RHO, SAT_RHO = range(2)
+VOLUME_CHANNELS = 2
 VOLUME_CELL = 0.45        # cells of VOLUME_CELL x eq. 1's support, chosen by measurement
 # The pull fades to 0 where the other strands' hair reaches this fraction of close packing
 # (the pair kernel's pull is 0 at contact); measured: 1.0 and 0.5 left soaked hair moving.
@@ -451,23 +453,65 @@ PACKED_FRACTION = 0.25
 
 
 @njit(cache=True, parallel=True)
-def fill_channels(n, rho, saturation, moved, values):
-    """Each particle's row of the cohesion volume (see ``RHO .. WET_UZ``)."""
+def fill_channels(n, rho, saturation, values):
+    """Each particle's row of the cohesion volume (see ``RHO, SAT_RHO``)."""
     for i in prange(n):
-        s = saturation[i]
         values[i, RHO] = rho[i]
-        values[i, SAT_RHO] = s * rho[i]
-        wet = math.sqrt(s)
-        values[i, WET] = wet
-        values[i, WET_UX] = wet * moved[i, 0]
-        values[i, WET_UY] = wet * moved[i, 1]
-        values[i, WET_UZ] = wet * moved[i, 2]
+        values[i, SAT_RHO] = saturation[i] * rho[i]
+
+
+@njit(cache=True, inline='always')
+def _slope(f, c):
+    """Slope of weight ``c`` of a quadratic B-spline stencil with ``f = w_2 - w_0``."""
+    return f - 0.5 if c == 0 else (-2.0 * f if c == 1 else 0.5 + f)
+
+
+@njit(cache=True, inline='always', fastmath=FASTMATH)
+def _gather_gradients(base, weights, field, i, ny, nz):
+    """``A`` and ``grad A``, ``grad B`` (per unit cell) at particle ``i`` from ``field``.
+
+    The field holds ``RHO, SAT_RHO`` interleaved, cells x slowest; each z row of the stencil
+    is 6 contiguous values, weighted with the z weights and slopes first (written out: the
+    loop form with tuples of slopes ran 2-3x slower).
+    """
+    w = weights[i]
+    fx = w[0, 2] - w[0, 0]
+    fy = w[1, 2] - w[1, 0]
+    fz = w[2, 2] - w[2, 0]
+    wz0, wz1, wz2 = w[2, 0], w[2, 1], w[2, 2]
+    dz0, dz1, dz2 = fz - 0.5, -2.0 * fz, 0.5 + fz
+    a0 = ax = ay = az = bx = by = bz = 0.0
+    corner = ((base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]) * VOLUME_CHANNELS
+    for p in range(3):
+        wp = w[0, p]
+        dp = _slope(fx, p)
+        for q in range(3):
+            wq = w[1, q]
+            dq = _slope(fy, q)
+            row = corner + (p * ny + q) * nz * VOLUME_CHANNELS
+            f = field[row:row + 3 * VOLUME_CHANNELS]
+            a_0, a_1, a_2 = f[RHO], f[VOLUME_CHANNELS + RHO], f[2 * VOLUME_CHANNELS + RHO]
+            b_0, b_1, b_2 = (f[SAT_RHO], f[VOLUME_CHANNELS + SAT_RHO],
+                             f[2 * VOLUME_CHANNELS + SAT_RHO])
+            za = wz0 * a_0 + wz1 * a_1 + wz2 * a_2
+            zda = dz0 * a_0 + dz1 * a_1 + dz2 * a_2
+            zb = wz0 * b_0 + wz1 * b_1 + wz2 * b_2
+            zdb = dz0 * b_0 + dz1 * b_1 + dz2 * b_2
+            wpq = wp * wq
+            a0 += wpq * za
+            ax += dp * wq * za
+            ay += wp * dq * za
+            az += wpq * zda
+            bx += dp * wq * zb
+            by += wp * dq * zb
+            bz += wpq * zdb
+    return a0, ax, ay, az, bx, by, bz
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
 def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
                     start, field, dims, values, saturation, inv_cell, window, strength,
-                    s_global, packed, secant, inv_mass, dt, drag_scale, out):
+                    s_global, packed, secant, inv_mass, dt, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -478,16 +522,12 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
     particle's own strand's share is taken out exactly, as in the density's gather. ``dt ==
     0``: ``out[i] = F_i``. ``dt > 0``: the implicit diagonal step of ``cohesion_pass`` with a
     secant stiffness ``K_i = 2 w_i |F_i| / secant`` (the volume cannot see the gap to contact;
-    it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep),
-    then the bridges' drag: with ``c_ij = drag_scale sqrt(S_i S_j) K_ij``, ``G = sum_j c_ij
-    (u_j - u_i)`` and ``C = sum_j c_ij`` from the ``sqrt(S)`` and ``sqrt(S) u`` channels, the
-    move toward the neighbours' by ``G / (1 + C)``. Outside the volume: nothing. Particles
-    are visited in the grid's cell order (``order``, ``start``: see ``volume.sort_cells``), so
-    consecutive ones read the same cells.
+    it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep).
+    Outside the volume: nothing. Particles are visited in the grid's cell order (``order``,
+    ``start``: see ``volume.sort_cells``), so consecutive ones read the same cells.
     """
     dt2 = dt * dt
     ny, nz = dims[1], dims[2]
-    channels = values.shape[1]
     for i in prange(inside.size):
         if not inside[i]:
             out[i, 0] = 0.0
@@ -500,53 +540,8 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
             i = order[k]
             first = strand_offset[strand[i]]
             end = first + strand_count[strand[i]]
-            # A and grad A, B and grad B (per unit cell), N = sum K q_j, U = sum K q_j u_j.
-            a0 = ax = ay = az = 0.0
-            b0 = bx = by = bz = 0.0
-            n0 = ux = uy = uz = 0.0
-            dx0, dx1, dx2 = spline_slopes(weights, i, 0)
-            dy0, dy1, dy2 = spline_slopes(weights, i, 1)
-            dz0, dz1, dz2 = spline_slopes(weights, i, 2)
-            slope_x = (dx0, dx1, dx2)
-            slope_y = (dy0, dy1, dy2)
-            slope_z = (dz0, dz1, dz2)
+            a0, ax, ay, az, bx, by, bz = _gather_gradients(base, weights, field, i, ny, nz)
             cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
-            for p in range(3):
-                wp = weights[i, 0, p]
-                dp = slope_x[p]
-                for q in range(3):
-                    wq = weights[i, 1, q]
-                    dq = slope_y[q]
-                    # The z row first: its weights and slopes on each channel.
-                    row = np.uint64((((cx + p) * ny + cy + q) * nz + cz) * channels)
-                    za = zda = zb = zdb = zn = zux = zuy = zuz = 0.0
-                    for r in range(3):
-                        cell = row + np.uint64(r * channels)
-                        wr = weights[i, 2, r]
-                        dr = slope_z[r]
-                        v = field[cell + RHO]
-                        za += wr * v
-                        zda += dr * v
-                        v = field[cell + SAT_RHO]
-                        zb += wr * v
-                        zdb += dr * v
-                        zn += wr * field[cell + WET]
-                        zux += wr * field[cell + WET_UX]
-                        zuy += wr * field[cell + WET_UY]
-                        zuz += wr * field[cell + WET_UZ]
-                    w = wp * wq
-                    a0 += w * za
-                    ax += dp * wq * za
-                    ay += wp * dq * za
-                    az += w * zda
-                    b0 += w * zb
-                    bx += dp * wq * zb
-                    by += wp * dq * zb
-                    bz += w * zdb
-                    n0 += w * zn
-                    ux += w * zux
-                    uy += w * zuy
-                    uz += w * zuz
             for j in range(max(first, i - window), min(end, i + window + 1)):
                 if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
                         or abs(base[j, 2] - cz) > 2 or not inside[j]):
@@ -564,14 +559,9 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                 ay -= gy * v
                 az -= gz * v
                 v = values[j, SAT_RHO]
-                b0 -= k * v
                 bx -= gx * v
                 by -= gy * v
                 bz -= gz * v
-                n0 -= k * values[j, WET]
-                ux -= k * values[j, WET_UX]
-                uy -= k * values[j, WET_UY]
-                uz -= k * values[j, WET_UZ]
             rho_i = values[i, RHO]
             s_i = saturation[i]
             # The pull fades as the other strands around i approach close packing (where the
@@ -596,15 +586,6 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
                 fx *= move
                 fy *= move
                 fz *= move
-                n0 = max(n0, 0.0)
-                wet = values[i, WET]
-                if w_i > 0.0 and wet > 0.0 and drag_scale > 0.0:
-                    # values[i, WET_U*] is q_i u_i (q = sqrt(S)): q_i (U - u_i N) = q_i U -
-                    # (q_i u_i) N.
-                    c_inv = drag_scale / (1.0 + drag_scale * wet * n0)
-                    fx += c_inv * (wet * ux - values[i, WET_UX] * n0)
-                    fy += c_inv * (wet * uy - values[i, WET_UY] * n0)
-                    fz += c_inv * (wet * uz - values[i, WET_UZ] * n0)
             out[i, 0] = fx
             out[i, 1] = fy
             out[i, 2] = fz
@@ -626,16 +607,17 @@ def gradient_strength(reading, big_r, h, cell):
 class VolumeCohesionPass(_Eq1):
     """Eq. 1 from a splatted volume (``interactions = volume``): linear in the particles.
 
-    Every substep the particles splat eq. 1's ``rho`` and ``S rho`` (and ``sqrt(S)`` and
-    ``sqrt(S) u`` for the bridges' drag) into a head-frame volume of cells ``VOLUME_CELL`` x
-    the kernel's support (``volume.VolumeGrid``), and each gathers the pull up the gradient of
-    the other strands' wet hair (``volume_cohesion``). The reading of eq. 2 sets the strength
-    (``gradient_strength``); the shape of the pull is the volume's. The liquid bridges' drag
-    weighs pairs by ``sqrt(S_i S_j)`` (the pair path: by the mean; alike for equal
-    saturations), so a dry strand feels none.
+    Every substep the particles splat eq. 1's ``rho`` and ``S rho`` into a head-frame volume
+    of cells ``VOLUME_CELL`` x the kernel's support (``volume.VolumeGrid``), and each gathers
+    the pull up the gradient of the other strands' wet hair (``volume_cohesion``). The reading
+    of eq. 2 sets the strength (``gradient_strength``); the shape of the pull is the volume's.
+    The liquid bridges' drag is not here (``drags``): on this path it acts between touching
+    strands, over the contact list of the minimum distance (``StrandSeparation.run``'s
+    ``drag``).
     """
 
     method = 'volume'   # interactions
+    drags = False       # the drag acts over the minimum distance's contacts
 
     def __init__(self, state, h=0.016, kernel='shifted', delta=DELTA, u_atten=U_ATTEN,
                  s_mean='pair', cell_factor=VOLUME_CELL):
@@ -648,9 +630,6 @@ class VolumeCohesionPass(_Eq1):
         self.grid.set_cell_size(self.support)
         cell = self.grid.cell_size
         self.strength_per_scale = gradient_strength(self.kernel, self.big_r, self.h, cell)
-        # Bridges: sum_j (1 - r^2 / s^2) over an even fill is (8 pi / 15) s^3 per unit of
-        # number density, sum_j K_ij is cell^3.
-        self.drag_per_rate = 8.0 * math.pi / 15.0 * self.support ** 3 / cell ** 3
         # Close packing: strands R apart on a hexagonal lattice, particles d0 apart along
         # them, 2 / (sqrt(3) R^2 d0) per volume, each K-sum of cell^3 per unit density.
         self.packed = PACKED_FRACTION * 2.0 * cell ** 3 / (math.sqrt(3.0) * self.big_r ** 2
@@ -662,12 +641,10 @@ class VolumeCohesionPass(_Eq1):
         if frame is not None:
             g.set_frame(*frame)
         g.build(x, n)
-        np.subtract(x[:n], state.x[:n], out=self.moved[:n])
-        fill_channels(n, rho, state.saturation, self.moved, self.values)
+        fill_channels(n, rho, state.saturation, self.values)
         g.splat(self.values)
-        drag = self.drag * dt * self.drag_per_rate if dt > 0.0 else 0.0
         volume_cohesion(state.strand, state.strand_offset, state.strand_count, g.base,
                         g.weights, g.padded, g.inside, g.order, g.start, g.field, g.box_dims,
                         self.values, state.saturation, g.inv_cell, g.stencil_window,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
-                        state.inv_mass, dt, drag, out)
+                        state.inv_mass, dt, out)

@@ -20,6 +20,7 @@ from .neighbours import CHUNKS, ContactList, SLICES, chunk_range, gather_sorted
 
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
+BRIDGE_GAIN = 8.0         # liquid bridges over the contact list: c_ij per (rate dt), measured
 
 
 # Rows of the separation's working array, one row (one cache line) per sorted particle: the
@@ -143,6 +144,71 @@ def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
     return moved
 
 
+@njit(cache=True, parallel=True)
+def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums):
+    """The liquid bridges' drag over a contact list: wet touching strands move together.
+
+    In the list's sorted order: ``u = rows[:, X:Z + 1] - start`` is each particle's
+    displacement in the substep so far (``start``: where it began, plus eq. 1's pull, which the
+    drag leaves alone), ``wet`` its ``sqrt(S)``. A listed pair of distance ``r`` holds a bridge
+    ``c_ij = rate q_i q_j (1 - r^2 / (R_ij + skin)^2)`` (``q = wet``: dry strands hold none),
+    and every particle's displacement moves toward its neighbours' by ``sum_j c_ij (u_j - u_i)
+    / (1 + 2 sum_j c_ij)``: a Jacobi step of the implicit drag, halved so that a pair never
+    overshoots (its relative displacement shrinks by ``1 / (1 + 2 c)``) whatever the rate. It
+    damps relative motion and leaves a common motion alone. Roots do not move. Per-slice sums
+    go to ``sums`` (``DX .. COUNT``), as in ``separation_from_pairs``.
+    """
+    slices = sums.shape[0]
+    chunks = found.size
+    per = first.size // chunks
+    for c in prange(slices):
+        acc = sums[c]
+        acc[:n] = 0.0
+        for chunk in range(c, chunks, slices):
+            for t in range(chunk * per, chunk * per + found[chunk]):
+                i = first[t]
+                j = second[t]
+                bridge = wet[i] * wet[j]
+                if bridge == 0.0:
+                    continue
+                dx = rows[i, X] - rows[j, X]
+                dy = rows[i, Y] - rows[j, Y]
+                dz = rows[i, Z] - rows[j, Z]
+                reach = rows[i, RADIUS] + rows[j, RADIUS] + skin
+                fade = 1.0 - (dx * dx + dy * dy + dz * dz) / (reach * reach)
+                if not fade > 0.0:
+                    continue
+                cij = rate * bridge * fade
+                for a in range(3):
+                    du = (rows[j, a] - start[j, a]) - (rows[i, a] - start[i, a])
+                    acc[i, a] += cij * du
+                    acc[j, a] -= cij * du
+                acc[i, COUNT] += cij
+                acc[j, COUNT] += cij
+    for k in prange(n):
+        if rows[k, W] > 0.0:
+            total = 0.0
+            for c in range(slices):
+                total += sums[c, k, COUNT]
+            if total > 0.0:
+                for a in range(3):
+                    pull = 0.0
+                    for c in range(slices):
+                        pull += sums[c, k, a]
+                    rows[k, a] += pull / (1.0 + 2.0 * total)
+
+
+@njit(cache=True, parallel=True)
+def _gather_start(entries, n, x, pull, saturation, start, wet):
+    """Sorted copies of ``x + pull`` (``bridge_drag``'s ``start``) and of ``sqrt(S)``."""
+    for k in prange(n):
+        i = entries[k]
+        start[k, 0] = x[i, 0] + pull[i, 0]
+        start[k, 1] = x[i, 1] + pull[i, 1]
+        start[k, 2] = x[i, 2] + pull[i, 2]
+        wet[k] = math.sqrt(max(saturation[i], 0.0))
+
+
 @njit(cache=True)
 def _scatter_rows(rows, entries, n, p):
     """``p[entries[k]] = rows[k, X:Z + 1]``: the sorted coordinates back into ``p`` (N, 3)."""
@@ -177,28 +243,37 @@ class StrandSeparation:
         self.chunk_deep = np.zeros(CHUNKS, dtype=np.int64)
         self.chunk_drift2 = np.zeros(CHUNKS)
         self.listed = np.zeros((n, 3))    # sorted positions when the list was made
+        self.start = np.zeros((n, 3))     # sorted substep start positions (bridges' drag)
+        self.s_wet = np.zeros(n)
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
-    def run(self, p, state, iterations=None):
+    def run(self, p, state, iterations=None, drag=0.0, pull=None):
         """Project ``p`` (N, 3) in place; return how many particles still overlap.
 
         The count is of particles closer than ``(1 - SLOP) R`` to another strand at the start
-        of the last iteration (0: converged, the iterations stopped early).
+        of the last iteration (0: converged, the iterations stopped early). ``drag > 0``: the
+        liquid bridges' drag (``bridge_drag`` of rate ``drag``, dimensionless: per substep)
+        moves ``p`` first, over the same list, on its displacement from ``state.x`` less
+        ``pull`` (N, 3; eq. 1's move this substep, not damped).
         """
         n = state.n
         iterations = self.iterations if iterations is None else int(iterations)
+        if iterations <= 0 and not drag > 0.0:
+            return 0
         cl = self.contacts_list
         g = cl.grid
+        self._list(p, state)
+        if drag > 0.0:
+            _gather_start(g.entries, n, state.x, pull, state.saturation, self.start,
+                          self.s_wet)
+            bridge_drag(self.rows, self.start, self.s_wet, cl.first, cl.second, cl.found, n,
+                        self.skin, drag, self.sums)
         moved = 0
-        listed = False
+        listed = True
         for it in range(iterations):
             if not listed:
-                if it > 0:
-                    _scatter_rows(self.rows, g.entries, n, p)
-                cl.build(p, state, 1.0, self.skin)
-                gather_sorted(g.entries, n, state.inv_mass, self.s_w)
-                _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
-                self.list_builds += 1
+                _scatter_rows(self.rows, g.entries, n, p)
+                self._list(p, state)
                 listed = True
             separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found, n,
                                   self.sums)
@@ -208,6 +283,15 @@ class StrandSeparation:
                 break
             # Two particles: together under one skin.
             listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
-        if iterations > 0:
-            _scatter_rows(self.rows, g.entries, n, p)
+        _scatter_rows(self.rows, g.entries, n, p)
         return moved
+
+    def _list(self, p, state):
+        """The contact list of ``p`` and the sorted working rows."""
+        n = state.n
+        cl = self.contacts_list
+        g = cl.grid
+        cl.build(p, state, 1.0, self.skin)
+        gather_sorted(g.entries, n, state.inv_mass, self.s_w)
+        _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
+        self.list_builds += 1

@@ -28,7 +28,7 @@ from .model import HairModel
 from .render_strands import RenderStrands
 from .exchange import WaterExchange
 from .saturation import SaturationPass, WetnessRates
-from .separation import StrandSeparation
+from .separation import BRIDGE_GAIN, StrandSeparation
 from .state import HairState
 from .volume import VolumePass
 
@@ -301,6 +301,9 @@ class HairSimulator:
         np.multiply(self.water.damping_scale, c.dynamics.damping, out=self._damping)
         dftl.substep_factors(self._stiffness, self._damping, h, self._keep, self._bend)
         follow = dftl.internal_friction(c.dynamics.internal_friction, h)
+        # The liquid bridges' drag: in eq. 1's pair loop (pairs), else over the contacts.
+        bridges = (c.cohesion.drag * h * BRIDGE_GAIN
+                   if cohesive and not self.cohesion.drags else 0.0)
         for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
             dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._bend,
                          self._keep, follow, st.strand_offset, st.strand_count, rot, trans, h,
@@ -310,8 +313,9 @@ class HairSimulator:
                 self.cohesion.attract(st.p, st, self._rho, h, c.cohesion.drag,
                                       frame=(rot, trans))
                 self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
-            if separate:
-                self.separation.run(st.p, st)
+            if separate or bridges:
+                self.separation.run(st.p, st, None if separate else 0, drag=bridges,
+                                    pull=self.cohesion.delta_p)
             dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,
                                    st.strand_offset, st.strand_count, rot, trans,
                                    self._collision_axes, self._collide)
