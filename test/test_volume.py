@@ -167,8 +167,9 @@ def volume_forces(sim, rho):
 def test_volume_pull_follows_the_pair_sum(settled_wet):
     """Where strands are loose, the gradient of the other strands' wet hair is eq. 1's sum.
 
-    Measured: direction cosine 0.977 in the median (0.57 at p10), magnitude 0.78 of the pair
-    sum's (0.43-1.23 at p10-p90), with the analytic strength (no fitted constant).
+    Measured: direction cosine 0.983 in the median (0.84 at p10), magnitude 0.79 of the pair
+    sum's (0.54-1.29 at p10-p90), with the analytic strength (no fitted constant). (The p10
+    was 0.57 while the grid's box was clipped and hair beyond it felt no pull.)
     """
     sim, rho = settled_wet
     exact = CohesionPass(sim.state, sim.params['cohesion.h']).forces(sim.state, rho)
@@ -179,6 +180,7 @@ def test_volume_pull_follows_the_pair_sum(settled_wet):
     cosine = (np.sum(exact[keep] * estimate[keep], axis=1)
               / np.maximum(magnitude[keep] * est, 1e-300))   # 0 where the volume has none
     assert np.median(cosine) > 0.9
+    assert np.percentile(cosine, 10) > 0.7
     assert 0.6 < np.median(est / magnitude[keep]) < 1.3
     # Not pair by pair, so not cancelling to round-off as the pair sum does; nearly.
     assert np.linalg.norm(estimate.sum(axis=0)) < 0.03 * np.linalg.norm(estimate, axis=1).sum()
