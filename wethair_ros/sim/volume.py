@@ -79,21 +79,28 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
             local = ((x[i, 0] - trans[0]) * rot[0, a] + (x[i, 1] - trans[1]) * rot[1, a]
                      + (x[i, 2] - trans[2]) * rot[2, a])
             u = (local - origin[a]) * inv_cell
-            if not (u >= 1.0 and u < dims[a] - 1.0):     # also False for NaN
+            if u >= 1.0 and u < dims[a] - 1.0:          # False for NaN
+                c = math.floor(u)
+                f = u - c - 0.5
+                base[i, a] = np.int64(c) - 1
+                w0 = 0.5 * (0.5 - f) ** 2
+                w1 = 0.75 - f * f
+                w2 = 0.5 * (0.5 + f) ** 2
+            else:
                 ok = False
                 base[i, a] = 0
-                continue
-            c = math.floor(u)
-            f = u - c - 0.5
-            base[i, a] = np.int64(c) - 1
-            weights[i, a, 0] = 0.5 * (0.5 - f) ** 2
-            weights[i, a, 1] = 0.75 - f * f
-            weights[i, a, 2] = 0.5 * (0.5 + f) ** 2
+                w0 = w1 = w2 = 0.0
+            weights[i, a, 0] = w0
+            weights[i, a, 1] = w1
+            weights[i, a, 2] = w2
         inside[i] = ok
-        for a in range(3):
-            padded[i, a, :] = 0.0
+        for a in range(3):                # written out: a slice assignment ran 2x slower
+            for t in range(9):
+                padded[i, a, t] = 0.0
             if ok:
-                padded[i, a, 3:6] = weights[i, a]
+                padded[i, a, 3] = weights[i, a, 0]
+                padded[i, a, 4] = weights[i, a, 1]
+                padded[i, a, 5] = weights[i, a, 2]
 
 
 @njit(cache=True, parallel=True)
@@ -161,37 +168,43 @@ def sort_cells(n, base, inside, dims, start, fill, order):
 
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH)
-def splat(values, base, weights, start, order, dims, field, runs):
-    """Each particle's row of ``values`` (N, C) into ``field`` (nx * ny * nz * C, flat).
+def splat(values, base, weights, start, order, dims, field):
+    """Each particle's row of ``values`` (N, 1 or 2) into ``field`` (nx * ny * nz * C, flat).
 
-    Columns 3 apart at a time, so no two threads write the same cell. The 3 cells of a
-    stencil's z row and their channels are contiguous: one run of ``3 C`` values, weighted
-    once per particle into ``runs`` (a row per column of a phase, scratch) and added to the 9
-    rows (measured 5.5 against 7.3 ms at 1,000 x 32 for weighting each cell anew).
+    Columns 3 apart at a time, so no two threads write the same cell. A stencil's z row of 3
+    cells and their channels are contiguous; the row is weighted once per particle and added
+    to the 9 rows, written out for one or two channels (a loop over the channels ran 2x
+    slower, and a scratch row per column 1.5-2x).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
     channels = values.shape[1]
-    column = ny * nz * channels
+    two = channels == 2
     per_x = ny * nz
     for c in prange(nx):
-        field[c * column:(c + 1) * column] = 0.0
+        field[c * per_x * channels:(c + 1) * per_x * channels] = 0.0
     for phase in range(3):
         for g in prange((nx - phase + 2) // 3):
             c = phase + 3 * g
-            run = runs[g]                     # one z row of a stencil, channels inside
             for k in range(start[c * per_x], start[(c + 1) * per_x]):
                 i = order[k]
-                bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
-                for d in range(3):
-                    for q in range(channels):
-                        run[d * channels + q] = weights[i, 2, d] * values[i, q]
+                w = weights[i]
+                v = values[i, 0]
+                u = values[i, 1] if two else 0.0
+                v0, v1, v2 = w[2, 0] * v, w[2, 1] * v, w[2, 2] * v
+                u0, u1, u2 = w[2, 0] * u, w[2, 1] * u, w[2, 2] * u
+                corner = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
                 for a in range(3):
-                    wa = weights[i, 0, a]
+                    wa = w[0, a]
                     for b in range(3):
-                        wab = wa * weights[i, 1, b]
-                        row = np.uint64((((bx + a) * ny + by + b) * nz + bz) * channels)
-                        for t in range(3 * channels):
-                            field[row + np.uint64(t)] += wab * run[t]
+                        wab = wa * w[1, b]
+                        row = (corner + (a * ny + b) * nz) * channels
+                        field[row] += wab * v0
+                        field[row + channels] += wab * v1
+                        field[row + 2 * channels] += wab * v2
+                        if two:
+                            field[row + 1] += wab * u0
+                            field[row + 3] += wab * u1
+                            field[row + 5] += wab * u2
 
 
 @njit(cache=True, inline='always')
@@ -267,13 +280,13 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
         for i in range(first, end):
             g = 0.0
             if inside[i]:
-                bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+                w = weights[i]
+                corner = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
                 for a in range(3):
                     for b in range(3):
-                        wab = weights[i, 0, a] * weights[i, 1, b]
-                        for d in range(3):
-                            g += wab * weights[i, 2, d] * field[((bx + a) * ny + by + b)
-                                                                * nz + bz + d]
+                        row = corner + (a * ny + b) * nz
+                        g += w[0, a] * w[1, b] * (w[2, 0] * field[row] + w[2, 1]
+                                                  * field[row + 1] + w[2, 2] * field[row + 2])
             other = scale * (g - density_other[i])
             if not other > 0.0:                      # rounding below 0; outside the box
                 other = 0.0
@@ -294,6 +307,8 @@ class VolumeGrid:
         n = state.n
         self.cell_factor = float(cell_factor)
         self.channels = int(channels)
+        if self.channels not in (1, 2):
+            raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
         self.weights = np.zeros((n, 3, 3))
         self.padded = np.zeros((n, 3, 9))
@@ -337,9 +352,6 @@ class VolumeGrid:
         # Particles of one strand whose stencils can meet: K's support is 3 sqrt(3) cells.
         self.stencil_window = self.strand_window(3.0 * math.sqrt(3.0) * cell)
         self._buffer = np.zeros(int(np.prod(self.dims)) * self.channels)
-        # Splat scratch, a row per column of a phase; rows padded to whole cache lines (and
-        # one between) so that threads never share one.
-        self._runs = np.zeros(((self.dims[0] + 2) // 3, 8 * (3 * self.channels // 8 + 2)))
         cells = int(np.prod(self.dims))
         self.start = np.zeros(cells + 1, dtype=np.int64)
         self.fill = np.zeros(cells, dtype=np.int64)
@@ -375,7 +387,7 @@ class VolumeGrid:
     def splat(self, values):
         """Rows of ``values`` (N, channels) of the built particles into ``field``."""
         splat(values, self.base, self.weights, self.start, self.order, self.box_dims,
-              self.field, self._runs)
+              self.field)
 
 
 class VolumePass(DensityPass):
