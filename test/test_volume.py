@@ -10,7 +10,8 @@ from test_density import make_state, random_strands
 from wethair_ros.sim.cohesion import CohesionPass, VolumeCohesionPass
 from wethair_ros.sim.density import capped_rho, DensityPass
 from wethair_ros.sim.simulator import HairSimulator
-from wethair_ros.sim.volume import compare, relative_error, VolumePass
+from wethair_ros.sim import volume
+from wethair_ros.sim.volume import compare, MAX_CELLS, relative_error, VolumePass
 
 
 def exact_fields(st, h):
@@ -115,6 +116,40 @@ def test_nan_and_far_particles_stay_local(random_state):
         assert other[i] == 0.0 and rho[i] >= st.mass[i]
     far = np.linalg.norm(x0 - x0[[5, 40, 41]][:, None], axis=2).min(axis=0) > 3 * h
     np.testing.assert_array_equal(other[far], clean[1][far])
+
+
+def test_a_long_groom_is_not_clipped_and_holds_memory_for_its_hair_only():
+    """Hair of 1.5 m: the reachable box is 3 m wide, the hair hangs in a fraction of it."""
+    sim = HairSimulator({'groom.strands': 300, 'groom.particles_per_strand': 32,
+                         'groom.length': 1.5, 'wetness.initial': 1.0,
+                         'interactions': 'volume'})
+    for k in range(3):
+        sim.set_head_pose(*vigorous_pose((k + 1) / 60))
+        sim.step(1 / 60)
+    for grid in (sim.density_pass.grid, sim.cohesion.grid):
+        assert grid.clipped_builds == 0
+        assert grid.inside[:sim.state.n].all()               # every particle has its terms
+    grid = sim.cohesion.grid                                  # 6.1 mm cells (eq. 1's support)
+    assert int(np.prod(grid.dims)) * grid.channels > 10 * MAX_CELLS   # would never fit whole
+    assert grid.field.size < MAX_CELLS                        # the hair's box fits
+    assert np.all(sim.state.density_other > 0.0)
+
+
+def test_hair_spread_beyond_the_grid_s_memory_is_clipped_not_lost(random_state, monkeypatch):
+    """More occupied cells than the grid may hold: the box is clipped about its middle."""
+    st, h = random_state
+    free = VolumePass(st, h)
+    free.run(st)
+    cells = int(np.prod(free.grid.box_dims))
+    monkeypatch.setattr(volume, 'MAX_CELLS', cells // 2)
+    clipped = VolumePass(st, h)
+    clipped.run(st)
+    grid = clipped.grid
+    assert grid.clipped_builds > 0 and int(np.prod(grid.box_dims)) <= cells // 2
+    inside = grid.inside[:st.n]
+    assert 0 < inside.sum() < st.n                            # some hair left out
+    assert np.all(np.isfinite(st.density_other)) and np.all(st.density_other[~inside] == 0.0)
+    assert np.all(st.density[~inside] >= st.mass[~inside])    # the own strand's term stays
 
 
 def test_one_and_two_threads_agree(random_state):

@@ -19,8 +19,9 @@ hair per area. Here the other-strand part of eq. 3 comes from a grid instead:
 
 The grid is dense, anchored in the head frame (positions are taken to the head frame before
 the splat: the estimate moves with the head instead of sliding across cells, which would
-change it by ~7 % per half cell), over the box the hair can reach (roots' box plus the longest
-strand, plus 2 cells), at most ``MAX_CELLS`` cells: allocated once per support, bounded however
+change it by ~7 % per half cell), a lattice over the box the hair can reach (roots' box plus
+the longest strand, plus 2 cells). Each build works in the box of cells the hair occupies, and
+memory is held for the largest such box so far, at most ``MAX_CELLS`` values, bounded however
 far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
@@ -60,7 +61,7 @@ from .density import check_reference, DensityPass
 from .neighbours import CHUNKS, chunk_range, FASTMATH
 
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
-MAX_CELLS = 1 << 22          # the dense box holds at most this many cells (32 MiB)
+MAX_CELLS = 1 << 22          # the occupied box holds at most this many values (32 MiB)
 MARGIN_CELLS = 2
 
 
@@ -299,8 +300,10 @@ class VolumeGrid:
 
     The lattice covers the box the hair can reach (cells of ``cell_factor * h``); each
     ``build`` works in the sub-box of cells the particles occupy, so a step zeroes, fills and
-    touches only the memory of the hair's current extent. ``channels`` values per cell. Stands
-    where ``DensityPass`` has its spatial hash: the simulator builds it as the neighbour stage.
+    touches only the memory of the hair's current extent, and memory is held for that box
+    alone (at most ``MAX_CELLS`` values: beyond, the box is clipped, ``clipped_builds``).
+    ``channels`` values per cell. Stands where ``DensityPass`` has its spatial hash: the
+    simulator builds it as the neighbour stage.
     """
 
     def __init__(self, state, cell_factor=CELL_FACTOR, channels=1):
@@ -331,19 +334,17 @@ class VolumeGrid:
         self._longest_strand = int(state.strand_count.max())
         self.stencil_window = 0
         self.cell_size = 0.0
+        self.clipped_builds = 0       # builds whose occupied box exceeded MAX_CELLS values
         self.x = None
         self.n = 0
 
     def set_cell_size(self, h):
-        """Cells of ``cell_factor * h`` over the reachable box (allocates: per support).
+        """Cells of ``cell_factor * h`` over the reachable box (a lattice of indices only).
 
-        The buffer is reserved for the whole box; the pages of cells never occupied are never
-        touched, so they cost no memory.
+        Memory is held for the box the hair occupies, not the reachable one (``_reserve``).
         """
         cell = self.cell_factor * float(h)
         extent = self.hi - self.lo + 2 * MARGIN_CELLS * cell
-        while np.prod(np.ceil(extent / cell)) * self.channels > MAX_CELLS:   # far-reaching
-            extent *= 0.9                                                    # grooms: clip
         centre = 0.5 * (self.lo + self.hi)
         self.dims = np.ceil(extent / cell).astype(np.int64)
         self.origin = centre - 0.5 * self.dims * cell
@@ -351,11 +352,36 @@ class VolumeGrid:
         self.inv_cell = 1.0 / cell
         # Particles of one strand whose stencils can meet: K's support is 3 sqrt(3) cells.
         self.stencil_window = self.strand_window(3.0 * math.sqrt(3.0) * cell)
-        self._buffer = np.zeros(int(np.prod(self.dims)) * self.channels)
-        cells = int(np.prod(self.dims))
-        self.start = np.zeros(cells + 1, dtype=np.int64)
-        self.fill = np.zeros(cells, dtype=np.int64)
-        self._set_box(np.zeros(3, dtype=np.int64), self.dims)
+        self._buffer = np.zeros(0)
+        self.start = np.zeros(1, dtype=np.int64)
+        self.fill = np.zeros(0, dtype=np.int64)
+        self._set_box(np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
+
+    def _reserve(self, cells):
+        """Room for a box of ``cells`` cells; grows (allocates) only past the largest so far."""
+        if cells <= self.fill.size:
+            return
+        room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
+        self._buffer = np.zeros(room * self.channels)
+        self.start = np.zeros(room + 1, dtype=np.int64)
+        self.fill = np.zeros(room, dtype=np.int64)
+
+    def _clip_box(self):
+        """Shrink the occupied box about its centre to ``MAX_CELLS`` values (rare).
+
+        Hair spread over more than that (far-flung particles, a very long groom blown out)
+        keeps the cells nearest the middle of its extent; particles beyond them get no
+        volume terms (``inside`` False). Counted in ``clipped_builds``.
+        """
+        first = self.box_first.astype(np.float64)
+        size = self.box_dims.astype(np.float64)
+        while np.prod(np.floor(size)) * self.channels > MAX_CELLS:
+            axis = int(np.argmax(size))
+            first[axis] += 0.05 * size[axis]
+            size[axis] *= 0.9
+        self.box_first[:] = np.floor(first)
+        self.box_dims[:] = np.floor(size)
+        self.clipped_builds += 1
 
     def strand_window(self, length):
         """Particles along a strand within ``length`` of one another, at most (rest shape)."""
@@ -373,10 +399,18 @@ class VolumeGrid:
         self.trans[:] = trans
 
     def build(self, x, n=None):
-        """Stencils of the first ``n`` rows of ``x`` and their sort by column (no allocation)."""
+        """Stencils of the first ``n`` rows of ``x`` and their sort by column.
+
+        Allocates only when the hair occupies a larger box than ever before (``_reserve``).
+        """
         n = x.shape[0] if n is None else int(n)
         occupied_box(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims,
                      self._chunk_lo, self._chunk_hi, self.box_first, self.box_dims)
+        cells = int(np.prod(self.box_dims))
+        if cells * self.channels > MAX_CELLS:
+            self._clip_box()
+            cells = int(np.prod(self.box_dims))
+        self._reserve(cells)
         self._set_box(self.box_first, self.box_dims)
         locate(x, n, self.rot, self.trans, self.box_origin, self.inv_cell, self.box_dims,
                self.base, self.weights, self.padded, self.inside)
