@@ -9,6 +9,9 @@ mass centre stays put. The pairs within ``R + skin`` are listed once per ``run``
 (``ContactList``) and the iterations go over the list, remade only when a particle has moved
 more than half the skin (so it stays exact).
 
+On the volume path (``interactions = volume``) the same list also carries the liquid bridges'
+drag between touching wet strands (``bridge_drag``), applied before the iterations: the pairs
+are listed once for both.
 """
 
 import math
@@ -245,6 +248,7 @@ class StrandSeparation:
         self.listed = np.zeros((n, 3))    # sorted positions when the list was made
         self.start = np.zeros((n, 3))     # sorted substep start positions (bridges' drag)
         self.s_wet = np.zeros(n)
+        self._no_pull = np.zeros((n, 3))
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
 
     def run(self, p, state, iterations=None, drag=0.0, pull=None):
@@ -264,8 +268,8 @@ class StrandSeparation:
         g = cl.grid
         self._list(p, state)
         if drag > 0.0:
-            _gather_start(g.entries, n, state.x, pull, state.saturation, self.start,
-                          self.s_wet)
+            _gather_start(g.entries, n, state.x, self._no_pull if pull is None else pull,
+                          state.saturation, self.start, self.s_wet)
             bridge_drag(self.rows, self.start, self.s_wet, cl.first, cl.second, cl.found, n,
                         self.skin, drag, self.sums)
         moved = 0
