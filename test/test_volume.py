@@ -152,6 +152,20 @@ def test_hair_spread_beyond_the_grid_s_memory_is_clipped_not_lost(random_state, 
     assert np.all(st.density[~inside] >= st.mass[~inside])    # the own strand's term stays
 
 
+def test_the_simulator_counts_clipped_grids(monkeypatch):
+    sim = HairSimulator({'groom.strands': 50, 'groom.particles_per_strand': 8,
+                         'wetness.initial': 1.0, 'interactions': 'volume'})
+    sim.step(1 / 60)
+    assert sim.stats()['volume_clipped'] == 0
+    monkeypatch.setattr(volume, 'MAX_CELLS', 64)
+    sim.step(1 / 60)
+    assert sim.stats()['volume_clipped'] >= 2                 # eq. 3's grid and eq. 1's
+    assert np.all(np.isfinite(sim.state.x)) and np.all(np.isfinite(sim.state.density))
+    pairs = HairSimulator({'groom.strands': 50, 'groom.particles_per_strand': 8})
+    pairs.step(1 / 60)
+    assert pairs.stats()['volume_clipped'] == 0
+
+
 def test_one_and_two_threads_agree(random_state):
     st, h = random_state
     caller = numba.get_num_threads()

@@ -412,12 +412,16 @@ class WetHairNode(Node):
         dt = substeps * nominal
         self._owed -= dt
         self._follow_poses(dt, behind, substeps)
-        resets = self.sim.strand_resets
+        resets, clipped = self.sim.strand_resets, self.sim.volume_clipped
         self.sim.step(dt, substeps)
         if self.sim.strand_resets > resets:
             self._warn('strand_reset', f'{self.sim.strand_resets - resets} strand(s) reset to '
                        'the rest pose: a particle was not finite or faster than '
                        f"dynamics.max_speed = {self.config['dynamics.max_speed']:g} m/s")
+        if self.sim.volume_clipped > clipped:
+            self._warn('volume_clipped', 'the hair spreads over more cells than the volume '
+                       'grid holds: hair at the far edges got no cohesion or density from '
+                       'other strands this step')
         self.total_step_ms += self.sim.step_ms
         stats = self.sim.stats()
         with self._lock:
@@ -557,6 +561,7 @@ class WetHairNode(Node):
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
                   'saturation_mean': stats['saturation_mean'], 'drips': stats['drips'],
                   'strand_resets': self.sim.strand_resets, 'teleports': self.teleports,
+                  'volume_clipped': stats['volume_clipped'],
                   'unpublished_non_finite': self.unpublished_non_finite,
                   'rejected_total': sum(self.rejected.values()),
                   'poses_per_second': received['poses'] / elapsed,

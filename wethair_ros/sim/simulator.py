@@ -385,7 +385,16 @@ class HairSimulator:
                 'refined_refused': self.sampler.refused,
                 'saturation_mean': float(self.state.saturation.mean()),
                 'drips': self.drips, 'strand_resets': self.strand_resets,
-                'render_ms': self.render_ms}
+                'volume_clipped': self.volume_clipped, 'render_ms': self.render_ms}
+
+    @property
+    def volume_clipped(self):
+        """Grid builds so far whose hair spread past the grid's memory (``interactions: volume``).
+
+        Hair beyond the clipped box got no terms between strands in that pass (``VolumeGrid``).
+        """
+        grids = (getattr(p, 'grid', None) for p in (self.density_pass, self.cohesion))
+        return sum(getattr(grid, 'clipped_builds', 0) for grid in grids)
 
     @property
     def render_output(self):
