@@ -508,10 +508,55 @@ def _gather_gradients(base, weights, field, i, ny, nz):
     return a0, ax, ay, az, bx, by, bz
 
 
+@njit(cache=True, parallel=True, fastmath=FASTMATH)
+def own_strand_share(strand_offset, strand_count, base, weights, padded, inside, values,
+                     window, own):
+    """Each particle's own strand's share of ``_gather_gradients``, exactly, into ``own``.
+
+    ``own[i]`` = ``A, grad A, grad B`` of the particles of i's strand within ``window``
+    indices whose stencils meet i's (``sum_j K_ij q_j`` and its slopes, ``q`` the ``RHO`` and
+    ``SAT_RHO`` channels of ``values``). Strand by strand, in index order: the neighbours'
+    stencils lie next to each other in memory (in the grid's cell order they were 2x slower).
+    """
+    for s in prange(strand_offset.size):
+        first = strand_offset[s]
+        end = first + strand_count[s]
+        for i in range(first, end):
+            a0 = ax = ay = az = bx = by = bz = 0.0
+            if inside[i]:
+                cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
+                for j in range(max(first, i - window), min(end, i + window + 1)):
+                    if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
+                            or abs(base[j, 2] - cz) > 2 or not inside[j]):
+                        continue                  # the stencils do not meet
+                    kx, sx = axis_overlap(base, weights, padded, i, j, 0)
+                    ky, sy = axis_overlap(base, weights, padded, i, j, 1)
+                    kz, sz = axis_overlap(base, weights, padded, i, j, 2)
+                    k = kx * ky * kz
+                    gx = sx * ky * kz
+                    gy = kx * sy * kz
+                    gz = kx * ky * sz
+                    v = values[j, RHO]
+                    a0 += k * v
+                    ax += gx * v
+                    ay += gy * v
+                    az += gz * v
+                    v = values[j, SAT_RHO]
+                    bx += gx * v
+                    by += gy * v
+                    bz += gz * v
+            own[i, 0] = a0
+            own[i, 1] = ax
+            own[i, 2] = ay
+            own[i, 3] = az
+            own[i, 4] = bx
+            own[i, 5] = by
+            own[i, 6] = bz
+
+
 @njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
-def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, inside, order,
-                    start, field, dims, values, saturation, inv_cell, window, strength,
-                    s_global, packed, secant, inv_mass, dt, out):
+def volume_cohesion(base, weights, inside, order, start, field, dims, values, saturation,
+                    inv_cell, strength, s_global, packed, secant, inv_mass, dt, own, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -519,7 +564,8 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
     rho`` (``s_global >= 0``: ``k rho_i S grad A``), ``k = strength``, faded to 0 as ``A /
     rho_i`` (the other strands' hair around i in units of the stencil overlap ``K``) reaches
     ``packed``. The field is gathered with the stencil's weights and their slopes; the
-    particle's own strand's share is taken out exactly, as in the density's gather. ``dt ==
+    particle's own strand's share is taken out exactly (``own_strand_share`` fills ``own``
+    first), as in the density's gather. ``dt ==
     0``: ``out[i] = F_i``. ``dt > 0``: the implicit diagonal step of ``cohesion_pass`` with a
     secant stiffness ``K_i = 2 w_i |F_i| / secant`` (the volume cannot see the gap to contact;
     it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep).
@@ -538,30 +584,14 @@ def volume_cohesion(strand, strand_offset, strand_count, base, weights, padded, 
         k0, k1 = chunk_range(chunk, located, CHUNKS)
         for k in range(k0, k1):
             i = order[k]
-            first = strand_offset[strand[i]]
-            end = first + strand_count[strand[i]]
             a0, ax, ay, az, bx, by, bz = _gather_gradients(base, weights, field, i, ny, nz)
-            cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
-            for j in range(max(first, i - window), min(end, i + window + 1)):
-                if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
-                        or abs(base[j, 2] - cz) > 2 or not inside[j]):
-                    continue                  # the stencils do not meet
-                kx, sx = axis_overlap(base, weights, padded, i, j, 0)   # the own strand's
-                ky, sy = axis_overlap(base, weights, padded, i, j, 1)   # share, exactly
-                kz, sz = axis_overlap(base, weights, padded, i, j, 2)
-                k = kx * ky * kz
-                gx = sx * ky * kz
-                gy = kx * sy * kz
-                gz = kx * ky * sz
-                v = values[j, RHO]
-                a0 -= k * v
-                ax -= gx * v
-                ay -= gy * v
-                az -= gz * v
-                v = values[j, SAT_RHO]
-                bx -= gx * v
-                by -= gy * v
-                bz -= gz * v
+            a0 -= own[i, 0]                   # the own strand's share, exactly
+            ax -= own[i, 1]
+            ay -= own[i, 2]
+            az -= own[i, 3]
+            bx -= own[i, 4]
+            by -= own[i, 5]
+            bz -= own[i, 6]
             rho_i = values[i, RHO]
             s_i = saturation[i]
             # The pull fades as the other strands around i approach close packing (where the
@@ -623,6 +653,7 @@ class VolumeCohesionPass(_Eq1):
                  s_mean='pair', cell_factor=VOLUME_CELL):
         self.grid = VolumeGrid(state, cell_factor, channels=VOLUME_CHANNELS)
         self.values = np.zeros((state.n, VOLUME_CHANNELS))
+        self.own = np.zeros((state.n, 8))   # own_strand_share (7 used; 8: one cache line)
         self.d0 = state.d0
         super().__init__(state, h, kernel, delta, u_atten, s_mean)
 
@@ -643,8 +674,9 @@ class VolumeCohesionPass(_Eq1):
         g.build(x, n)
         fill_channels(n, rho, state.saturation, self.values)
         g.splat(self.values)
-        volume_cohesion(state.strand, state.strand_offset, state.strand_count, g.base,
-                        g.weights, g.padded, g.inside, g.order, g.start, g.field, g.box_dims,
-                        self.values, state.saturation, g.inv_cell, g.stencil_window,
+        own_strand_share(state.strand_offset, state.strand_count, g.base, g.weights, g.padded,
+                         g.inside, self.values, g.stencil_window, self.own)
+        volume_cohesion(g.base, g.weights, g.inside, g.order, g.start, g.field, g.box_dims,
+                        self.values, state.saturation, g.inv_cell,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
-                        state.inv_mass, dt, out)
+                        state.inv_mass, dt, self.own, out)
