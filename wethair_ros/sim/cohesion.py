@@ -516,7 +516,8 @@ def own_strand_share(strand_offset, strand_count, base, weights, padded, inside,
     ``own[i]`` = ``A, grad A, grad B`` of the particles of i's strand within ``window``
     indices whose stencils meet i's (``sum_j K_ij q_j`` and its slopes, ``q`` the ``RHO`` and
     ``SAT_RHO`` channels of ``values``). Strand by strand, in index order: the neighbours'
-    stencils lie next to each other in memory (in the grid's cell order they were 2x slower).
+    stencils lie next to each other in memory (inside the cell-ordered gather they were cache
+    misses: eq. 1 from the volume took 13.1 against 11.6 ms at 1,000 x 32).
     """
     for s in prange(strand_offset.size):
         first = strand_offset[s]
@@ -565,10 +566,10 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
     rho_i`` (the other strands' hair around i in units of the stencil overlap ``K``) reaches
     ``packed``. The field is gathered with the stencil's weights and their slopes; the
     particle's own strand's share is taken out exactly (``own_strand_share`` fills ``own``
-    first), as in the density's gather. ``dt ==
-    0``: ``out[i] = F_i``. ``dt > 0``: the implicit diagonal step of ``cohesion_pass`` with a
-    secant stiffness ``K_i = 2 w_i |F_i| / secant`` (the volume cannot see the gap to contact;
-    it is taken as ``secant = R``, so a pull moves a particle at most ``R / 2`` a substep).
+    first), as in the density's gather. ``dt == 0``: ``out[i] = F_i``. ``dt > 0``: the
+    implicit diagonal step of ``cohesion_pass`` with a secant stiffness ``K_i = 2 w_i |F_i| /
+    secant`` (the volume cannot see the gap to contact; it is taken as ``secant = R``, so a
+    pull moves a particle at most ``R / 2`` a substep).
     Outside the volume: nothing. Particles are visited in the grid's cell order (``order``,
     ``start``: see ``volume.sort_cells``), so consecutive ones read the same cells.
     """

@@ -204,8 +204,8 @@ def splat(values, base, weights, start, order, dims, field):
                         field[row + 2 * channels] += wab * v2
                         if two:
                             field[row + 1] += wab * u0
-                            field[row + 3] += wab * u1
-                            field[row + 5] += wab * u2
+                            field[row + 1 + channels] += wab * u1
+                            field[row + 1 + 2 * channels] += wab * u2
 
 
 @njit(cache=True, inline='always')
