@@ -143,6 +143,53 @@ def test_a_step_takes_the_substeps_the_real_time_needs(context, monkeypatch):
         node.destroy_node()
 
 
+def test_a_machine_too_slow_for_the_scene_takes_the_substeps_that_fit_a_period(
+        context, monkeypatch):
+    """Substeps that cost 20 ms at 30 Hz (a period of 33 ms): one a step, not max_step's six.
+
+    The wall clock moves 0.1 s a step (3 steps/s would be all the machine managed with six
+    substeps of 20 ms). The first step, whose cost is not known yet, takes what the time
+    needs; after it each step takes the one substep that fits its period, the rest of the
+    time is carried with the head, and the messages keep their rate. A cheap scene still
+    catches up in full (the test above).
+    """
+    node = node_module.WetHairNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in SCENE.items()])
+    try:
+        clock = FakeClock(node, monkeypatch)
+        cpu = [0.0]
+        node_module.time.perf_counter = lambda: cpu[0]   # the step's cost, as the test says
+        node._last_tick = START
+        taken, carried = [], []
+        step, carry = node.sim.step, node.sim.carry_to
+
+        def costly_step(dt, substeps):
+            taken.append(substeps)
+            cpu[0] += 0.020 * substeps
+            step(dt, substeps)
+        node.sim.step = costly_step
+        node.sim.carry_to = lambda *pose: (carried.append(pose), carry(*pose))
+        node._on_pose(pose_msg(START))
+        t = START
+        for _ in range(6):
+            t += 0.1
+            clock.set(t)
+            node._on_pose(pose_msg(t))
+            node._tick()
+        assert taken == [6, 6, 1, 1, 1, 1]          # steps 1 and 2: no cost measured yet
+        assert len(carried) == 4                    # each short step, carried to its start
+        assert node.sim.sim_time == pytest.approx(12 / 60 + 4 / 60)
+        assert np.isfinite(node.sim.state.x).all() and node.sim.strand_resets == 0
+        node._window['t0'] = START
+        statuses = []
+        node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
+        node._publish_diagnostics()
+        values = diagnostic_values(statuses[-1])
+        assert values['substeps_per_step'] == pytest.approx(16 / 6, abs=1e-3)   # 4 digits
+    finally:
+        node.destroy_node()
+
+
 def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
     """A step of 2 s (its kernels' time stands in for a huge scene) and diagnostics every
     0.25 s: they go on coming, from the node's own executor, during that step."""

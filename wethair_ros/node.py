@@ -40,6 +40,8 @@ from wethair_ros.sim.simulator import HairSimulator
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
+GIL_SWITCH_S = 5e-4       # the interpreter's switch interval in the node process (see main)
+COST_SMOOTHING = 0.3      # weight of the newest step in the averaged substep cost
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
 # Executor threads: for the step, head poses, diagnostics, and the rest (wetness, parameters,
@@ -128,6 +130,7 @@ class WetHairNode(Node):
         self._window = new_window()
         self._last_tick = time.monotonic()
         self._owed = 0.0                    # real time (s) not simulated yet, < 1 substep
+        self._substep_seconds = None        # measured wall time of a substep (averaged)
         self._previous_render_markers = None
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
@@ -400,12 +403,14 @@ class WetHairNode(Node):
         # Whole substeps of the nominal length 1 / (rate_hz x substeps), as many as the real
         # time owed: DFTL's velocity carries a correction term that fits one substep length,
         # and a length that changed from step to step kept soaked hair moving (p99 8 mm/s).
-        # The remainder (under half a substep) is owed to the next step; past max_step the
-        # simulation falls behind the wall clock instead of spiralling.
+        # The remainder (under half a substep) is owed to the next step; past max_step, or past
+        # the substeps that fit in one period, the simulation falls behind the wall clock
+        # instead of spiralling.
         nominal = 1.0 / (self.config['rate_hz'] * self.config['substeps'])
         self._owed += max(wall, 0.0)
         substeps = max(1, round(self._owed / nominal))
-        cap = max(1, math.floor(self.config['max_step'] / nominal + 1e-9))
+        cap = min(max(1, math.floor(self.config['max_step'] / nominal + 1e-9)),
+                  self._affordable_substeps())
         behind = substeps > cap
         if behind:
             substeps, self._owed = cap, cap * nominal
@@ -413,6 +418,7 @@ class WetHairNode(Node):
         self._owed -= dt
         self._follow_poses(dt, behind, substeps)
         resets, clipped = self.sim.strand_resets, self.sim.volume_clipped
+        started = time.perf_counter()
         self.sim.step(dt, substeps)
         if self.sim.strand_resets > resets:
             self._warn('strand_reset', f'{self.sim.strand_resets - resets} strand(s) reset to '
@@ -429,7 +435,30 @@ class WetHairNode(Node):
             self._window['steps'] += 1
             self._window['step_ms'] += self.sim.step_ms
             self._window['simulated'] += dt
+            self._window['substeps'] += substeps
         self._publish(self.sim.steps)
+        self._measure_substep(time.perf_counter() - started, substeps)
+
+    def _affordable_substeps(self):
+        """Substeps a step may take: as many as fit in one period at the measured cost.
+
+        A machine that cannot simulate the real time owed would otherwise spend ``max_step``
+        on every step and publish a few times a second; the time it cannot afford is carried
+        rigidly with the head either way, so short steps lose no simulated time, and keep the
+        messages coming (at least one substep a step). No bound before the cost is measured.
+        """
+        if self._substep_seconds is None:
+            return math.inf
+        return max(1, math.floor(1.0 / (self.config['rate_hz'] * self._substep_seconds)))
+
+    def _measure_substep(self, seconds, substeps):
+        """Average the wall time of a substep (simulation and publishing, per substep)."""
+        if self.sim.steps <= 1:
+            return      # the first step loads the compiled kernels: not the scene's cost
+        cost = seconds / substeps
+        previous = self._substep_seconds
+        self._substep_seconds = cost if previous is None else previous + COST_SMOOTHING * (
+            cost - previous)
 
     def _follow_poses(self, dt, behind, substeps):
         """The head's path over this step: the stamped poses of the last ``dt`` seconds.
@@ -556,6 +585,7 @@ class WetHairNode(Node):
         self._faults_reported = faults
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': rate_hz,
                   'sim_time_ratio': ratio,
+                  'substeps_per_step': w['substeps'] / w['steps'] if w['steps'] else 0.0,
                   'threads': self.sim.threads,
                   'particles': stats['particles'], 'guides': stats['guides'],
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
@@ -599,7 +629,7 @@ class WetHairNode(Node):
 
 def new_window():
     """Counters of one diagnostics period."""
-    return {'steps': 0, 'step_ms': 0.0, 'simulated': 0.0, 't0': time.monotonic()}
+    return {'steps': 0, 'step_ms': 0.0, 'simulated': 0.0, 'substeps': 0, 't0': time.monotonic()}
 
 
 def _allowed(param):
@@ -644,6 +674,9 @@ def warm_up():
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
+    # The step thread hands the GIL to the executor around each of its ~50 kernel calls a
+    # step; at the default 5 ms switch interval it could wait that long to get it back.
+    sys.setswitchinterval(GIL_SWITCH_S)
     warm_up()
     return run_node(WetHairNode, SingleThreadedExecutor,
                     NODE_NAME, args, config_errors=ConfigError)
