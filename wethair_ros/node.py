@@ -40,7 +40,6 @@ from wethair_ros.sim.simulator import HairSimulator
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
 RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
-GIL_SWITCH_S = 5e-4       # the interpreter's switch interval in the node process (see main)
 COST_SMOOTHING = 0.3      # weight of the newest step in the averaged substep cost
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
@@ -674,9 +673,6 @@ def warm_up():
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
-    # The step thread hands the GIL to the executor around each of its ~50 kernel calls a
-    # step; at the default 5 ms switch interval it could wait that long to get it back.
-    sys.setswitchinterval(GIL_SWITCH_S)
     warm_up()
     return run_node(WetHairNode, SingleThreadedExecutor,
                     NODE_NAME, args, config_errors=ConfigError)
