@@ -19,6 +19,7 @@ from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
 from wethair_ros.sim.model import HairModel
 from wethair_ros.sim.state import HairState
+from wethair_ros.sim.transforms import quat_from_axis_angle, quat_to_matrix
 
 R, H = 0.002, 0.016          # two 1 mm hairs; kernel radius (cohesion.h)
 
@@ -291,6 +292,36 @@ def test_separation_rebuilds_its_contact_list_after_large_moves():
     assert sep.list_builds > 1
     inv_mass = np.where(st.is_root, 0.0, 1.0 / st.mass)
     ref = separate_strands_reference(st.x, st.strand, st.radius, inv_mass, 40)
+    np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
+
+
+def test_separation_reuses_its_list_on_hair_carried_with_the_head_and_not_past_the_skin():
+    """A list holds while every particle is within half the skin of where it was listed, in
+    the head frame: hair carried rigidly with the head keeps it; one particle moved further
+    makes a new one. Either way the result is the brute-force one."""
+    st = overlapping_strands(25)
+    sep = StrandSeparation(st)
+    inv_mass = np.where(st.is_root, 0.0, 1.0 / st.mass)
+    sep.run(st.x.copy(), st, iterations=1, frame=(np.eye(3), np.zeros(3)))   # listed at x
+    assert (sep.list_builds, sep.list_reuses) == (1, 0)
+    rot = quat_to_matrix(quat_from_axis_angle([0.3, 1.0, -0.2], math.radians(40.0)))
+    trans = np.array([0.2, -0.1, 0.05])
+    carried = st.x @ rot.T + trans
+    p = carried.copy()
+    sep.run(p, st, iterations=5, frame=(rot, trans))
+    assert sep.list_reuses == 1
+    ref = separate_strands_reference(carried, st.strand, st.radius, inv_mass, 5)
+    np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
+
+    sep.run(st.x.copy(), st, iterations=1, frame=(np.eye(3), np.zeros(3)))   # listed at x
+    builds, reuses = sep.list_builds, sep.list_reuses
+    moved = carried.copy()
+    tip = st.strand_offset[0] + st.strand_count[0] - 1
+    moved[tip] += rot @ [0.6 * sep.skin, 0.0, 0.0]          # past half the skin, head frame
+    p = moved.copy()
+    sep.run(p, st, iterations=5, frame=(rot, trans))
+    assert sep.list_reuses == reuses and sep.list_builds > builds
+    ref = separate_strands_reference(moved, st.strand, st.radius, inv_mass, 5)
     np.testing.assert_allclose(p, ref, rtol=0.0, atol=1e-9 * R)
 
 

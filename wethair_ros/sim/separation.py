@@ -212,6 +212,43 @@ def _gather_start(entries, n, x, pull, saturation, start, wet):
         wet[k] = math.sqrt(max(saturation[i], 0.0))
 
 
+@njit(cache=True, parallel=True)
+def _head_frame(listed, n, rot, trans, local):
+    """``local[k] = rot^T (listed[k] - trans)``: the listed positions in the head frame."""
+    for k in prange(n):
+        for a in range(3):
+            local[k, a] = ((listed[k, 0] - trans[0]) * rot[0, a]
+                           + (listed[k, 1] - trans[1]) * rot[1, a]
+                           + (listed[k, 2] - trans[2]) * rot[2, a])
+
+
+@njit(cache=True, parallel=True)
+def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed, chunk_drift2):
+    """Rows from ``p`` in an earlier list's sorted order, for reusing that list.
+
+    ``listed`` becomes the list's head-frame positions ``local`` carried with the head to
+    ``rot, trans`` (so the iterations' drift check goes on from there); ``chunk_drift2`` gets
+    each chunk's largest squared move from them.
+    """
+    chunks = chunk_drift2.size
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        drift2 = 0.0
+        for k in range(k0, k1):
+            i = entries[k]
+            d2 = 0.0
+            for a in range(3):
+                rows[k, a] = p[i, a]
+                carried = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
+                           + rot[a, 2] * local[k, 2])
+                listed[k, a] = carried
+                d2 += (p[i, a] - carried) ** 2
+            rows[k, RADIUS] = s_radius[k]
+            rows[k, W] = s_w[k]
+            drift2 = max(drift2, d2)
+        chunk_drift2[c] = drift2
+
+
 @njit(cache=True)
 def _scatter_rows(rows, entries, n, p):
     """``p[entries[k]] = rows[k, X:Z + 1]``: the sorted coordinates back into ``p`` (N, 3)."""
@@ -249,16 +286,22 @@ class StrandSeparation:
         self.start = np.zeros((n, 3))     # sorted substep start positions (bridges' drag)
         self.s_wet = np.zeros(n)
         self._no_pull = np.zeros((n, 3))
+        self.listed_local = np.zeros((n, 3))   # the same in the head frame (see _reuse)
+        self._has_local = False
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
+        self.list_reuses = 0          # runs that reused the last list (the hair held still)
 
-    def run(self, p, state, iterations=None, drag=0.0, pull=None):
+    def run(self, p, state, iterations=None, drag=0.0, pull=None, frame=None):
         """Project ``p`` (N, 3) in place; return how many particles still overlap.
 
         The count is of particles closer than ``(1 - SLOP) R`` to another strand at the start
         of the last iteration (0: converged, the iterations stopped early). ``drag > 0``: the
         liquid bridges' drag (``bridge_drag`` of rate ``drag``, dimensionless: per substep)
         moves ``p`` first, over the same list, on its displacement from ``state.x`` less
-        ``pull`` (N, 3; eq. 1's move this substep, not damped).
+        ``pull`` (N, 3; eq. 1's move this substep, not damped). ``frame``: the head pose
+        ``(rot, trans)`` of ``p``; with it the last list is reused while no particle has moved
+        more than half the skin from where it was listed, in the head frame (hair at rest on
+        a moving head keeps its list).
         """
         n = state.n
         iterations = self.iterations if iterations is None else int(iterations)
@@ -266,7 +309,8 @@ class StrandSeparation:
             return 0
         cl = self.contacts_list
         g = cl.grid
-        self._list(p, state)
+        if not self._reuse(p, state, frame):
+            self._list(p, state, frame)
         if drag > 0.0:
             _gather_start(g.entries, n, state.x, self._no_pull if pull is None else pull,
                           state.saturation, self.start, self.s_wet)
@@ -277,7 +321,7 @@ class StrandSeparation:
         for it in range(iterations):
             if not listed:
                 _scatter_rows(self.rows, g.entries, n, p)
-                self._list(p, state)
+                self._list(p, state, frame)
                 listed = True
             separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found, n,
                                   self.sums)
@@ -290,7 +334,7 @@ class StrandSeparation:
         _scatter_rows(self.rows, g.entries, n, p)
         return moved
 
-    def _list(self, p, state):
+    def _list(self, p, state, frame=None):
         """The contact list of ``p`` and the sorted working rows."""
         n = state.n
         cl = self.contacts_list
@@ -299,3 +343,26 @@ class StrandSeparation:
         gather_sorted(g.entries, n, state.inv_mass, self.s_w)
         _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
         self.list_builds += 1
+        self._has_local = frame is not None
+        if self._has_local:
+            _head_frame(self.listed, n, frame[0], frame[1], self.listed_local)
+
+    def _reuse(self, p, state, frame):
+        """Pack the rows from ``p`` in the last list's order if that list still holds.
+
+        It holds while every particle is within half the skin of where it was listed, in the
+        head frame: a pair left out was at least ``R + skin`` apart there, and a rigid motion
+        keeps distances. False (nothing usable) without a frame or a list made with one.
+        """
+        if frame is None or not self._has_local:
+            return False
+        n = state.n
+        g = self.contacts_list.grid
+        gather_sorted(g.entries, n, state.inv_mass, self.s_w)
+        _repack_rows(p, g.entries, n, self.contacts_list.s_radius, self.s_w,
+                     self.listed_local, frame[0], frame[1], self.rows, self.listed,
+                     self.chunk_drift2)
+        if self.chunk_drift2.max() < (0.49 * self.skin) ** 2:
+            self.list_reuses += 1
+            return True
+        return False

@@ -315,7 +315,7 @@ class HairSimulator:
                 self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
             if separate or bridges:
                 self.separation.run(st.p, st, None if separate else 0, drag=bridges,
-                                    pull=self.cohesion.delta_p)
+                                    pull=self.cohesion.delta_p, frame=(rot, trans))
             dftl.follow_the_leader(st.x, st.p, st.correction, st.contact, st.rest_length,
                                    st.strand_offset, st.strand_count, rot, trans,
                                    self._collision_axes, self._collide)
