@@ -10,8 +10,9 @@ mass centre stays put. The pairs within ``R + skin`` are listed once per ``run``
 more than half the skin (so it stays exact).
 
 On the volume path (``interactions = volume``) the same list also carries the liquid bridges'
-drag between touching wet strands (``bridge_drag``), applied before the iterations: the pairs
-are listed once for both.
+drag between touching wet strands (``bridge_drag``): computed from the displacements the list
+was made on and added after the iterations, so that its moves (up to 14 mm on a shaking head)
+do not outrun the skin and the pairs are listed once for both.
 """
 
 import math
@@ -148,7 +149,7 @@ def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
 
 
 @njit(cache=True, parallel=True)
-def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums):
+def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums, move):
     """The liquid bridges' drag over a contact list: wet touching strands move together.
 
     In the list's sorted order: ``u = rows[:, X:Z + 1] - start`` is each particle's
@@ -158,8 +159,9 @@ def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums):
     and every particle's displacement moves toward its neighbours' by ``sum_j c_ij (u_j - u_i)
     / (1 + 2 sum_j c_ij)``: a Jacobi step of the implicit drag, halved so that a pair never
     overshoots (its relative displacement shrinks by ``1 / (1 + 2 c)``) whatever the rate. It
-    damps relative motion and leaves a common motion alone. Roots do not move. Per-slice sums
-    go to ``sums`` (``DX .. COUNT``), as in ``separation_from_pairs``.
+    damps relative motion and leaves a common motion alone. Roots do not move. The moves go to
+    ``move`` (N, 3, sorted order; ``rows`` is left as it is), per-slice sums to ``sums``
+    (``DX .. COUNT``), as in ``separation_from_pairs``.
     """
     slices = sums.shape[0]
     chunks = found.size
@@ -189,6 +191,8 @@ def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums):
                 acc[i, COUNT] += cij
                 acc[j, COUNT] += cij
     for k in prange(n):
+        for a in range(3):
+            move[k, a] = 0.0
         if rows[k, W] > 0.0:
             total = 0.0
             for c in range(slices):
@@ -198,7 +202,16 @@ def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums):
                     pull = 0.0
                     for c in range(slices):
                         pull += sums[c, k, a]
-                    rows[k, a] += pull / (1.0 + 2.0 * total)
+                    move[k, a] = pull / (1.0 + 2.0 * total)
+
+
+@njit(cache=True, parallel=True)
+def _add_move(rows, move, n):
+    """``rows[:, X:Z + 1] += move``: the bridges' drag after the minimum distance."""
+    for k in prange(n):
+        rows[k, X] += move[k, 0]
+        rows[k, Y] += move[k, 1]
+        rows[k, Z] += move[k, 2]
 
 
 @njit(cache=True, parallel=True)
@@ -285,6 +298,7 @@ class StrandSeparation:
         self.listed = np.zeros((n, 3))    # sorted positions when the list was made
         self.start = np.zeros((n, 3))     # sorted substep start positions (bridges' drag)
         self.s_wet = np.zeros(n)
+        self.move = np.zeros((n, 3))      # sorted moves of the bridges' drag
         self._no_pull = np.zeros((n, 3))
         self.listed_local = np.zeros((n, 3))   # the same in the head frame (see _reuse)
         self._has_local = False
@@ -298,7 +312,8 @@ class StrandSeparation:
         of the last iteration (0: converged, the iterations stopped early). ``drag > 0``: the
         liquid bridges' drag (``bridge_drag`` of rate ``drag``, dimensionless: per substep)
         moves ``p`` first, over the same list, on its displacement from ``state.x`` less
-        ``pull`` (N, 3; eq. 1's move this substep, not damped). ``frame``: the head pose
+        ``pull`` (N, 3; eq. 1's move this substep, not damped): computed on ``p`` as it comes
+        and added after the iterations. ``frame``: the head pose
         ``(rot, trans)`` of ``p``; with it the last list is reused while no particle has moved
         more than half the skin from where it was listed, in the head frame (hair at rest on
         a moving head keeps its list).
@@ -315,23 +330,36 @@ class StrandSeparation:
             _gather_start(g.entries, n, state.x, self._no_pull if pull is None else pull,
                           state.saturation, self.start, self.s_wet)
             bridge_drag(self.rows, self.start, self.s_wet, cl.first, cl.second, cl.found, n,
-                        self.skin, drag, self.sums)
+                        self.skin, drag, self.sums, self.move)
+        moved = self._project(p, state, iterations, frame)
+        if drag > 0.0:
+            _add_move(self.rows, self.move, n)
+            if iterations > 0:
+                # The overlaps the drag made between listed pairs, on the same list: a pair it
+                # brought within R from beyond the list waits for the next substep's list.
+                moved = self._project(p, state, 1, frame)
+        _scatter_rows(self.rows, g.entries, n, p)
+        return moved
+
+    def _project(self, p, state, iterations, frame):
+        """Jacobi iterations on the rows; the list is remade when it may miss a pair."""
+        n = state.n
+        cl = self.contacts_list
         moved = 0
         listed = True
         for it in range(iterations):
             if not listed:
-                _scatter_rows(self.rows, g.entries, n, p)
+                _scatter_rows(self.rows, cl.grid.entries, n, p)
                 self._list(p, state, frame)
                 listed = True
-            separation_from_pairs(self.rows, g.entries, cl.first, cl.second, cl.found, n,
-                                  self.sums)
+            separation_from_pairs(self.rows, cl.grid.entries, cl.first, cl.second, cl.found,
+                                  n, self.sums)
             moved = _apply_mean(self.rows, self.sums, n, self.listed, self.chunk_deep,
                                 self.chunk_drift2)
             if moved == 0:
                 break
             # Two particles: together under one skin.
             listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
-        _scatter_rows(self.rows, g.entries, n, p)
         return moved
 
     def _list(self, p, state, frame=None):
