@@ -402,6 +402,41 @@ def test_exchange_matches_brute_force():
     assert np.abs(st.saturation - s0).max() > 1e-3           # something did flow
 
 
+def test_exchange_keeps_its_list_on_hair_held_still_in_the_head_frame():
+    """Hair that has not moved lists its touching pairs with a skin, then keeps the list when
+    carried with the head; a particle moved past half the skin makes a new list. The water
+    that flows is the brute-force exchange of the positions every time."""
+    st, rng = random_cloud(34, n_strands=60, spread=0.02)
+    ex = WaterExchange(st)
+    cl = ex.contacts_list
+    rot = quat_to_matrix(quat_from_axis_angle([1.0, 0.2, 0.5], math.radians(30.0)))
+    trans = np.array([-0.1, 0.3, 0.2])
+    still = (np.eye(3), np.zeros(3))
+    carried = st.x @ rot.T + trans
+
+    def exchange(x, frame):
+        s0 = st.saturation.copy()
+        st.x[:] = x
+        ref = exchange_across_strands_reference(x, s0, st.mass_dry, st.strand, st.radius, 2.0,
+                                                1 / 60)
+        ex.run(st, 1 / 60, 2.0, frame=frame)
+        np.testing.assert_allclose(st.saturation, ref, rtol=0.0, atol=1e-12)
+        assert np.abs(st.saturation - s0).max() > 1e-4         # water did flow
+        st.saturation[:] = rng.uniform(size=st.n)             # fresh water for the next one
+
+    x0 = st.x.copy()
+    exchange(x0, still)
+    assert cl.builds == 1 and ex.listed_skin == 0.0          # first list: nothing known yet
+    exchange(x0, still)
+    assert cl.builds == 2 and ex.listed_skin == ex.skin      # held still: listed with a skin
+    exchange(carried, (rot, trans))
+    assert cl.builds == 2                                    # carried with the head: kept
+    moved = carried.copy()
+    moved[5] += rot @ [0.0, 0.6 * ex.skin, 0.0]             # past half the skin
+    exchange(moved, (rot, trans))
+    assert cl.builds == 3
+
+
 def test_exchange_contact_list_grows_to_fit_and_gives_the_same_water():
     st, rng = random_cloud(33, n_strands=60, spread=0.02)
     s0 = st.saturation.copy()

@@ -7,7 +7,9 @@ particles of different strands (closer than ``contact * R``) swap water, ``q_ij 
 n_j))`` with ``n`` the contact counts: an isolated pair relaxes as ``exp(-rate t)`` whatever
 ``dt``; the cap keeps every new ``S_i`` a convex combination of old saturations, so ``S`` stays
 in [0, 1] for any rate. What i loses j gains, exactly: total water is conserved to round-off.
-One grid traversal lists the touching pairs; counts and fluxes then go over the list.
+One grid traversal lists the pairs within ``contact * R`` plus a skin, in the head frame; the
+list is kept while no particle has moved half the skin from where it was listed there (hair at
+rest lists once), and counts and fluxes go over the pairs of it that touch.
 
 """
 
@@ -19,16 +21,28 @@ from numba import njit
 from .neighbours import ContactList
 
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
+SKIN = 1.0                # its contact list reaches SKIN * R further, reused while it holds
+
+
+@njit(cache=True, inline='always')
+def _touching(x, radius, contact, i, j):
+    """Particles ``i, j`` closer than ``contact (r_i + r_j)``."""
+    dx = x[i, 0] - x[j, 0]
+    dy = x[i, 1] - x[j, 1]
+    dz = x[i, 2] - x[j, 2]
+    limit = contact * radius[i] + contact * radius[j]
+    return dx * dx + dy * dy + dz * dz < limit * limit
 
 
 @njit(cache=True)
-def exchange_from_pairs(entries, first, second, found, saturation, water_capacity, n, k_rate,
-                        counts, water_in):
+def exchange_from_pairs(entries, first, second, found, x, radius, contact, saturation,
+                        water_capacity, n, k_rate, counts, water_in):
     """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over the touching pairs of a ``ContactList``.
 
+    The listed pairs of ``x`` closer than ``contact R_ij`` touch (the list reaches further).
     Counts the contacts of every particle, then adds each pair's ``q = k_ij c_ij (S_j - S_i)``
     to i and subtracts it from j: exactly what one gains the other loses. The list holds sorted
-    positions; ``entries`` maps them to particle ids. Returns the number of pairs.
+    positions; ``entries`` maps them to particle ids. Returns the number of touching pairs.
     """
     counts[:n] = 0
     water_in[:n] = 0.0
@@ -36,13 +50,18 @@ def exchange_from_pairs(entries, first, second, found, saturation, water_capacit
     pairs = 0
     for c in range(found.size):
         for t in range(c * per, c * per + found[c]):
-            counts[entries[first[t]]] += 1
-            counts[entries[second[t]]] += 1
-            pairs += 1
+            i = entries[first[t]]
+            j = entries[second[t]]
+            if _touching(x, radius, contact, i, j):
+                counts[i] += 1
+                counts[j] += 1
+                pairs += 1
     for c in range(found.size):
         for t in range(c * per, c * per + found[c]):
             i = entries[first[t]]
             j = entries[second[t]]
+            if not _touching(x, radius, contact, i, j):
+                continue
             cap_sum = water_capacity[i] + water_capacity[j]
             if cap_sum <= 0.0:
                 continue
@@ -71,17 +90,21 @@ class WaterExchange:
     def __init__(self, state, contact=CONTACT):
         n = state.n
         self.contact = float(contact)
-        self.reach = 2.0 * self.contact * float(state.radius.max())
+        big_r = 2.0 * float(state.radius.max())
+        self.skin = SKIN * big_r
+        self.reach = self.contact * big_r + self.skin
         self.contacts_list = ContactList(n, self.reach)
+        self.listed_skin = 0.0        # the skin of the last list
         self.counts = np.zeros(n, dtype=np.int64)
         self.water_in = np.zeros(n)
 
-    def run(self, state, dt, rate, water_capacity=None):
+    def run(self, state, dt, rate, water_capacity=None, frame=None):
         """Exchange water for ``dt`` seconds at ``rate`` (1/s), updating ``state.saturation``.
 
         ``water_capacity`` (N,) is the water a particle holds at S = 1 (default:
         ``state.mass_dry``; pass ``SaturationPass.water_capacity`` to share its water
-        balance).
+        balance). ``frame``: the head pose ``(rot, trans)``, with which the last contact list
+        is kept while it holds.
         """
         if not rate > 0.0:
             return
@@ -89,7 +112,13 @@ class WaterExchange:
         cap = state.mass_dry if water_capacity is None else water_capacity
         k_rate = 1.0 - math.exp(-rate * dt)
         cl = self.contacts_list
-        if cl.build(state.x, state, self.contact, 0.0) > 0:
-            exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found, state.saturation,
-                                cap, n, k_rate, self.counts, self.water_in)
+        drift = math.inf if frame is None else cl.drift(state.x, n, frame)
+        if not drift < 0.49 * self.listed_skin:
+            # A skin only for hair that moved less than it since the last list: on a moving
+            # head a list of the touching pairs alone is cheaper, and as exact.
+            self.listed_skin = self.skin if drift < 2.0 * self.skin else 0.0
+            cl.build(state.x, state, self.contact, self.listed_skin, frame)
+        if exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found, state.x,
+                               state.radius, self.contact, state.saturation, cap, n, k_rate,
+                               self.counts, self.water_in) > 0:
             _apply_water(state.saturation, cap, self.water_in, n)

@@ -38,6 +38,8 @@ A pass that evaluates each pair once queries the half shell instead (``sorted_fo
 runs from ``pair_run_start``): 5 runs instead of 9.
 """
 
+import math
+
 import numba
 import numpy as np
 from numba import njit, prange
@@ -474,6 +476,36 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
         found[c] = m if m <= per else -m
 
 
+@njit(cache=True, parallel=True)
+def _to_head_frame(sx, sy, sz, n, rot, trans, local):
+    """``local[k] = rot^T (s[k] - trans)``: sorted positions in the head frame."""
+    for k in prange(n):
+        for a in range(3):
+            local[k, a] = ((sx[k] - trans[0]) * rot[0, a] + (sy[k] - trans[1]) * rot[1, a]
+                           + (sz[k] - trans[2]) * rot[2, a])
+
+
+@njit(cache=True, parallel=True)
+def _head_frame_drift2(x, entries, n, local, rot, trans, chunk_drift2):
+    """Per chunk, the largest squared move of ``x[entries[k]]`` from its listed place.
+
+    The listed place is ``local[k]`` carried with the head to ``rot, trans``.
+    """
+    chunks = chunk_drift2.size
+    for c in prange(chunks):
+        k0, k1 = chunk_range(c, n, chunks)
+        drift2 = 0.0
+        for k in range(k0, k1):
+            i = entries[k]
+            d2 = 0.0
+            for a in range(3):
+                carried = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
+                           + rot[a, 2] * local[k, 2])
+                d2 += (x[i, a] - carried) ** 2
+            drift2 = max(drift2, d2)
+        chunk_drift2[c] = drift2
+
+
 class ContactList:
     """Pairs of particles of different strands within a distance, from a grid built here.
 
@@ -482,6 +514,12 @@ class ContactList:
     read memory almost in sequence. It starts with room for ``PAIRS_PER_PARTICLE`` pairs a
     particle and grows when a chunk's pairs do not fit (the step allocates only while the hair
     gathers into denser clumps than ever before).
+
+    Built with the head pose ``frame``, it keeps the listed positions in the head frame, and
+    ``drift`` says how far particles have moved from them since: a pair left out was at least
+    ``factor R_ij + skin`` apart there, and a rigid motion keeps distances, so while no
+    particle has moved more than ``d`` the list holds every pair within ``factor R_ij + skin -
+    2 d`` (hair at rest on a moving head keeps its list).
     """
 
     def __init__(self, n, reach):
@@ -493,12 +531,38 @@ class ContactList:
         self.found = np.zeros(CHUNKS, dtype=np.int64)
         self.s_strand = np.zeros(n, dtype=np.int32)
         self.s_radius = np.zeros(n)
+        self.listed_local = np.zeros((n, 3))   # sorted listed positions in the head frame
+        self.in_frame = False                  # built with a frame (``drift`` can tell)
+        self._chunk_drift2 = np.zeros(CHUNKS)
+        self.builds = 0
 
-    def build(self, x, state, factor, skin):
-        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); returns their number."""
+    def drift(self, x, n, frame):
+        """The largest move of ``x`` (N, 3) from the listed positions, in the head frame.
+
+        ``frame = (rot, trans)`` is the head pose of ``x``; infinite for a list built without
+        a frame.
+        """
+        if not self.in_frame:
+            return math.inf
+        _head_frame_drift2(x, self.grid.entries, n, self.listed_local, frame[0], frame[1],
+                           self._chunk_drift2)
+        return math.sqrt(self._chunk_drift2.max())
+
+    def build(self, x, state, factor, skin, frame=None):
+        """Pairs closer than ``factor * R_ij + skin`` (<= ``reach``); returns their number.
+
+        ``frame``: the head pose ``(rot, trans)`` of ``x``, for ``drift``.
+        """
         n = state.n
         g = self.grid
+        cell = min(self.reach, factor * 2.0 * float(state.radius[:n].max()) + skin)
+        if cell != g.cell_size:
+            g.set_cell_size(cell)     # cells of the reach asked for: fewer candidates
         g.build(x, n)
+        self.builds += 1
+        self.in_frame = frame is not None
+        if self.in_frame:
+            _to_head_frame(g.sx, g.sy, g.sz, n, frame[0], frame[1], self.listed_local)
         gather_sorted(g.entries, n, state.strand, self.s_strand)
         gather_sorted(g.entries, n, state.radius, self.s_radius)
         while True:

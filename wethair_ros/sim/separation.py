@@ -226,40 +226,20 @@ def _gather_start(entries, n, x, pull, saturation, start, wet):
 
 
 @njit(cache=True, parallel=True)
-def _head_frame(listed, n, rot, trans, local):
-    """``local[k] = rot^T (listed[k] - trans)``: the listed positions in the head frame."""
-    for k in prange(n):
-        for a in range(3):
-            local[k, a] = ((listed[k, 0] - trans[0]) * rot[0, a]
-                           + (listed[k, 1] - trans[1]) * rot[1, a]
-                           + (listed[k, 2] - trans[2]) * rot[2, a])
-
-
-@njit(cache=True, parallel=True)
-def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed, chunk_drift2):
+def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed):
     """Rows from ``p`` in an earlier list's sorted order, for reusing that list.
 
     ``listed`` becomes the list's head-frame positions ``local`` carried with the head to
-    ``rot, trans`` (so the iterations' drift check goes on from there); ``chunk_drift2`` gets
-    each chunk's largest squared move from them.
+    ``rot, trans``, so that the iterations' drift check goes on from there.
     """
-    chunks = chunk_drift2.size
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        drift2 = 0.0
-        for k in range(k0, k1):
-            i = entries[k]
-            d2 = 0.0
-            for a in range(3):
-                rows[k, a] = p[i, a]
-                carried = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
-                           + rot[a, 2] * local[k, 2])
-                listed[k, a] = carried
-                d2 += (p[i, a] - carried) ** 2
-            rows[k, RADIUS] = s_radius[k]
-            rows[k, W] = s_w[k]
-            drift2 = max(drift2, d2)
-        chunk_drift2[c] = drift2
+    for k in prange(n):
+        i = entries[k]
+        for a in range(3):
+            rows[k, a] = p[i, a]
+            listed[k, a] = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
+                            + rot[a, 2] * local[k, 2])
+        rows[k, RADIUS] = s_radius[k]
+        rows[k, W] = s_w[k]
 
 
 @njit(cache=True)
@@ -300,8 +280,6 @@ class StrandSeparation:
         self.s_wet = np.zeros(n)
         self.move = np.zeros((n, 3))      # sorted moves of the bridges' drag
         self._no_pull = np.zeros((n, 3))
-        self.listed_local = np.zeros((n, 3))   # the same in the head frame (see _reuse)
-        self._has_local = False
         self.list_builds = 0          # contact lists made (for tests and diagnostics)
         self.list_reuses = 0          # runs that reused the last list (the hair held still)
 
@@ -367,30 +345,25 @@ class StrandSeparation:
         n = state.n
         cl = self.contacts_list
         g = cl.grid
-        cl.build(p, state, 1.0, self.skin)
+        cl.build(p, state, 1.0, self.skin, frame)
         gather_sorted(g.entries, n, state.inv_mass, self.s_w)
         _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
         self.list_builds += 1
-        self._has_local = frame is not None
-        if self._has_local:
-            _head_frame(self.listed, n, frame[0], frame[1], self.listed_local)
 
     def _reuse(self, p, state, frame):
         """Pack the rows from ``p`` in the last list's order if that list still holds.
 
         It holds while every particle is within half the skin of where it was listed, in the
-        head frame: a pair left out was at least ``R + skin`` apart there, and a rigid motion
-        keeps distances. False (nothing usable) without a frame or a list made with one.
+        head frame (``ContactList.drift``). False without a frame.
         """
-        if frame is None or not self._has_local:
+        if frame is None:
             return False
         n = state.n
-        g = self.contacts_list.grid
-        gather_sorted(g.entries, n, state.inv_mass, self.s_w)
-        _repack_rows(p, g.entries, n, self.contacts_list.s_radius, self.s_w,
-                     self.listed_local, frame[0], frame[1], self.rows, self.listed,
-                     self.chunk_drift2)
-        if self.chunk_drift2.max() < (0.49 * self.skin) ** 2:
-            self.list_reuses += 1
-            return True
-        return False
+        cl = self.contacts_list
+        if not cl.drift(p, n, frame) < 0.49 * self.skin:
+            return False
+        gather_sorted(cl.grid.entries, n, state.inv_mass, self.s_w)
+        _repack_rows(p, cl.grid.entries, n, cl.s_radius, self.s_w, cl.listed_local, frame[0],
+                     frame[1], self.rows, self.listed)
+        self.list_reuses += 1
+        return True

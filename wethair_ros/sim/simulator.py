@@ -284,7 +284,8 @@ class HairSimulator:
         st = self.state
         rate = self.config.wetness.diffusion_across
         if rate > 0.0 and st.saturation.max() > 0.0:
-            self.exchange.run(st, dt, rate, self.water.water_capacity)
+            self.exchange.run(st, dt, rate, self.water.water_capacity,
+                              frame=(self.head.matrix(), self.head.position))
         self.water.run(st, self.wetness_target, dt, self._rates)
 
     def _dynamics(self, dt):
