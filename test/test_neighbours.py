@@ -53,7 +53,7 @@ def test_contact_list_holds_each_close_pair_of_two_strands_once(n):
     for x in clouds(1):
         x = x[:n]
         hair = _Strands(n, 5, 0.002)
-        contacts = ContactList(n, 0.01)
+        contacts = ContactList(n, 0.01, 0.004)
         assert (contacts.grid.table_size >= DISJOINT_TABLE) == (n > 1000)
         count = contacts.build(x, hair, 1.0, 0.006)        # R + skin = 0.004 + 0.006
         per = contacts.first.size // contacts.found.size

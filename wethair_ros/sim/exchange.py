@@ -93,7 +93,7 @@ class WaterExchange:
         big_r = 2.0 * float(state.radius.max())
         self.skin = SKIN * big_r
         self.reach = self.contact * big_r + self.skin
-        self.contacts_list = ContactList(n, self.reach)
+        self.contacts_list = ContactList(n, self.reach, big_r)
         self.listed_skin = 0.0        # the skin of the last list
         self.counts = np.zeros(n, dtype=np.int64)
         self.water_in = np.zeros(n)

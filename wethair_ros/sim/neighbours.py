@@ -485,6 +485,13 @@ def _to_head_frame(sx, sy, sz, n, rot, trans, local):
                            + (sz[k] - trans[2]) * rot[2, a])
 
 
+@njit(cache=True, inline='always')
+def carried_with_head(local, k, rot, trans, a):
+    """Coordinate ``a`` of head-frame point ``local[k]`` with the head at ``rot, trans``."""
+    return (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
+            + rot[a, 2] * local[k, 2])
+
+
 @njit(cache=True, parallel=True)
 def _head_frame_drift2(x, entries, n, local, rot, trans, chunk_drift2):
     """Per chunk, the largest squared move of ``x[entries[k]]`` from its listed place.
@@ -499,9 +506,7 @@ def _head_frame_drift2(x, entries, n, local, rot, trans, chunk_drift2):
             i = entries[k]
             d2 = 0.0
             for a in range(3):
-                carried = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
-                           + rot[a, 2] * local[k, 2])
-                d2 += (x[i, a] - carried) ** 2
+                d2 += (x[i, a] - carried_with_head(local, k, rot, trans, a)) ** 2
             drift2 = max(drift2, d2)
         chunk_drift2[c] = drift2
 
@@ -509,9 +514,10 @@ def _head_frame_drift2(x, entries, n, local, rot, trans, chunk_drift2):
 class ContactList:
     """Pairs of particles of different strands within a distance, from a grid built here.
 
-    The pairs are positions in the grid's sorted order (``grid.entries`` maps them to particle
-    ids; ``grid.sx, sy, sz`` hold the coordinates in that order), so that passes over the list
-    read memory almost in sequence. It starts with room for ``PAIRS_PER_PARTICLE`` pairs a
+    ``reach`` bounds every list's distance, ``big_r`` is the largest ``R_ij``. The pairs are
+    positions in the grid's sorted order (``grid.entries`` maps them to particle ids; ``grid.sx,
+    sy, sz`` hold the coordinates in that order), so that passes over the list read memory
+    almost in sequence. It starts with room for ``PAIRS_PER_PARTICLE`` pairs a
     particle and grows when a chunk's pairs do not fit (the step allocates only while the hair
     gathers into denser clumps than ever before).
 
@@ -522,8 +528,9 @@ class ContactList:
     2 d`` (hair at rest on a moving head keeps its list).
     """
 
-    def __init__(self, n, reach):
+    def __init__(self, n, reach, big_r):
         self.reach = float(reach)
+        self.big_r = float(big_r)     # the largest R_ij = r_i + r_j (sizes the cells)
         self.grid = SpatialHash(n, self.reach)   # 27 cells of the reach, shared along a cell
         capacity = max(PAIRS_PER_PARTICLE * n, 256 * CHUNKS)
         self.first = np.zeros(capacity, dtype=np.int32)
@@ -534,7 +541,7 @@ class ContactList:
         self.listed_local = np.zeros((n, 3))   # sorted listed positions in the head frame
         self.in_frame = False                  # built with a frame (``drift`` can tell)
         self._chunk_drift2 = np.zeros(CHUNKS)
-        self.builds = 0
+        self.builds = 0               # lists made (for tests and diagnostics)
 
     def drift(self, x, n, frame):
         """The largest move of ``x`` (N, 3) from the listed positions, in the head frame.
@@ -555,7 +562,7 @@ class ContactList:
         """
         n = state.n
         g = self.grid
-        cell = min(self.reach, factor * 2.0 * float(state.radius[:n].max()) + skin)
+        cell = min(self.reach, factor * self.big_r + skin)
         if cell != g.cell_size:
             g.set_cell_size(cell)     # cells of the reach asked for: fewer candidates
         g.build(x, n)

@@ -20,7 +20,8 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import CHUNKS, ContactList, SLICES, chunk_range, gather_sorted
+from .neighbours import (CHUNKS, ContactList, SLICES, carried_with_head, chunk_range,
+                         gather_sorted)
 
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
@@ -236,8 +237,7 @@ def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed):
         i = entries[k]
         for a in range(3):
             rows[k, a] = p[i, a]
-            listed[k, a] = (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
-                            + rot[a, 2] * local[k, 2])
+            listed[k, a] = carried_with_head(local, k, rot, trans, a)
         rows[k, RADIUS] = s_radius[k]
         rows[k, W] = s_w[k]
 
@@ -269,7 +269,7 @@ class StrandSeparation:
         self.iterations = int(iterations)
         self.reach = 2.0 * float(state.radius.max())     # the largest R
         self.skin = SKIN * self.reach
-        self.contacts_list = ContactList(n, self.reach + self.skin)
+        self.contacts_list = ContactList(n, self.reach + self.skin, self.reach)
         self.s_w = np.zeros(n)
         self.rows = np.zeros((n, 8))      # sorted working copy (see X .. W; 8 for alignment)
         self.sums = np.zeros((SLICES, n, 5))   # per-slice sums of an iteration (DX .. DEEP)
@@ -280,7 +280,6 @@ class StrandSeparation:
         self.s_wet = np.zeros(n)
         self.move = np.zeros((n, 3))      # sorted moves of the bridges' drag
         self._no_pull = np.zeros((n, 3))
-        self.list_builds = 0          # contact lists made (for tests and diagnostics)
         self.list_reuses = 0          # runs that reused the last list (the hair held still)
 
     def run(self, p, state, iterations=None, drag=0.0, pull=None, frame=None):
@@ -289,12 +288,11 @@ class StrandSeparation:
         The count is of particles closer than ``(1 - SLOP) R`` to another strand at the start
         of the last iteration (0: converged, the iterations stopped early). ``drag > 0``: the
         liquid bridges' drag (``bridge_drag`` of rate ``drag``, dimensionless: per substep)
-        moves ``p`` first, over the same list, on its displacement from ``state.x`` less
-        ``pull`` (N, 3; eq. 1's move this substep, not damped): computed on ``p`` as it comes
-        and added after the iterations. ``frame``: the head pose
-        ``(rot, trans)`` of ``p``; with it the last list is reused while no particle has moved
-        more than half the skin from where it was listed, in the head frame (hair at rest on
-        a moving head keeps its list).
+        over the same list, on the displacement of ``p`` as it comes from ``state.x`` less
+        ``pull`` (N, 3; eq. 1's move this substep, not damped), added after the iterations and
+        followed by one more. ``frame``: the head pose ``(rot, trans)`` of ``p``; with it the
+        last list is reused while no particle has moved more than half the skin from where it
+        was listed, in the head frame (hair at rest on a moving head keeps its list).
         """
         n = state.n
         iterations = self.iterations if iterations is None else int(iterations)
@@ -340,6 +338,11 @@ class StrandSeparation:
             listed = self.chunk_drift2.max() < (0.49 * self.skin) ** 2
         return moved
 
+    @property
+    def list_builds(self):
+        """Contact lists made so far (for tests and diagnostics)."""
+        return self.contacts_list.builds
+
     def _list(self, p, state, frame=None):
         """The contact list of ``p`` and the sorted working rows."""
         n = state.n
@@ -348,7 +351,6 @@ class StrandSeparation:
         cl.build(p, state, 1.0, self.skin, frame)
         gather_sorted(g.entries, n, state.inv_mass, self.s_w)
         _pack_rows(g.sx, g.sy, g.sz, cl.s_radius, self.s_w, n, self.rows, self.listed)
-        self.list_builds += 1
 
     def _reuse(self, p, state, frame):
         """Pack the rows from ``p`` in the last list's order if that list still holds.
