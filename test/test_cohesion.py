@@ -13,7 +13,7 @@ from references import (cohesion_reference, exchange_across_strands_reference,
                         separate_strands_reference)
 from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, cohesion_kernel,
                                       kernel_c, kernel_support)
-from wethair_ros.sim.exchange import WaterExchange
+from wethair_ros.sim.exchange import exchange_period, exchange_time, WaterExchange
 from wethair_ros.sim.separation import SKIN, StrandSeparation
 from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
@@ -463,6 +463,37 @@ def test_exchange_rate_does_not_depend_on_dt():
         results.append(st.saturation[[1, 3]].copy())
         assert st.saturation[1] - st.saturation[3] == pytest.approx(0.8 * math.exp(-0.7))
     np.testing.assert_allclose(results[0], results[2], rtol=1e-12)
+
+
+def test_exchange_gathers_steps_and_moves_the_water_of_every_step():
+    """The simulator's schedule (``exchange_time``): steps of 1/60 s at 0.05/s are gathered
+    into one exchange of 0.1 s; over 3 s the same water crosses as when exchanging every step,
+    and none is owed while the hair is dry or the rate is 0."""
+    st, rng = random_cloud(35, n_strands=60, spread=0.02)
+    s0 = st.saturation.copy()
+    every_step = WaterExchange(st)
+    for _ in range(180):
+        every_step.run(st, 1 / 60, 0.05)
+    s_every = st.saturation.copy()
+    st.saturation[:] = s0
+    gathered = WaterExchange(st)
+    due = [exchange_time(st, 1 / 60, 0.05) for _ in range(12)]
+    assert due[:5] == [0.0] * 5 and due[5] == pytest.approx(0.1) and due[11] == pytest.approx(0.1)
+    st.saturation[:] = s0
+    st.exchange_owed = 0.0
+    for _ in range(180):
+        t = exchange_time(st, 1 / 60, 0.05)
+        if t > 0.0:
+            gathered.run(st, t, 0.05)
+    assert gathered.contacts_list.builds == 30               # one list per exchange
+    moved = np.abs(s_every - s0)
+    assert moved.max() > 1e-3                                # water did cross
+    np.testing.assert_allclose(st.saturation - s0, s_every - s0, rtol=0.0,
+                               atol=0.01 * moved.max())   # measured 0.7 %
+    assert exchange_time(st, 1 / 60, 0.0) == 0.0 and st.exchange_owed == 0.0
+    st.saturation[:] = 0.0
+    assert exchange_time(st, 1 / 60, 0.05) == 0.0 and st.exchange_owed == 0.0
+    assert exchange_period(1e4) < 1 / 60                     # a fast rate: every step
 
 
 def test_no_exchange_within_a_strand_or_between_far_strands():

@@ -11,6 +11,12 @@ One grid traversal lists the pairs within ``contact * R`` plus a skin, in the he
 list is kept while no particle has moved half the skin from where it was listed there (hair at
 rest lists once), and counts and fluxes go over the pairs of it that touch.
 
+Water crosses strands slowly (``wetness.diffusion_across`` = 0.05/s: a time constant of 20 s),
+so the simulator gathers steps into one exchange (``exchange_time``): at least every
+``MAX_PERIOD`` and before an isolated pair would move ``MAX_FRACTION`` of the way to a common
+saturation. One exchange of ``T`` is the same update as with ``dt = T`` (an isolated pair still
+relaxes as ``exp(-rate t)``) and conserves water the same way; its contact list is made once
+per exchange instead of once a step, which on a shaking head was the saturation stage's cost.
 """
 
 import math
@@ -22,6 +28,29 @@ from .neighbours import ContactList
 
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SKIN = 1.0                # its contact list reaches SKIN * R further, reused while it holds
+MAX_PERIOD = 0.1          # s: one exchange at least this often (contacts 0.1 s old at most)
+MAX_FRACTION = 0.05       # and before an isolated pair moves 5 % of the way to one saturation
+
+
+def exchange_period(rate):
+    """Simulated seconds gathered into one water exchange at ``rate`` (1/s, > 0)."""
+    return min(MAX_PERIOD, -math.log1p(-MAX_FRACTION) / rate)
+
+
+def exchange_time(state, dt, rate):
+    """Seconds of water exchange due after a step of ``dt``: 0 until a period has gathered.
+
+    ``state.exchange_owed`` keeps the gathered time (a snapshot keeps it too); with no rate or
+    no water nothing is owed, so time spent dry is never exchanged later.
+    """
+    if not (rate > 0.0 and state.saturation.max() > 0.0):
+        state.exchange_owed = 0.0
+        return 0.0
+    state.exchange_owed += dt
+    if state.exchange_owed < exchange_period(rate) * (1.0 - 1e-9):   # 6 x (1/60) < 0.1
+        return 0.0
+    owed, state.exchange_owed = state.exchange_owed, 0.0
+    return owed
 
 
 @njit(cache=True, inline='always')

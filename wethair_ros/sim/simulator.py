@@ -12,6 +12,7 @@ Data flows one way: inputs (head pose, wetness target, parameters) -> state -> o
 """
 
 import contextlib
+import math
 import time
 
 import numba
@@ -26,7 +27,7 @@ from .groom import from_config as groom_from_config
 from .head import Head
 from .model import HairModel
 from .render_strands import RenderStrands
-from .exchange import WaterExchange
+from .exchange import exchange_time, MAX_PERIOD, WaterExchange
 from .saturation import SaturationPass, WetnessRates
 from .separation import BRIDGE_GAIN, StrandSeparation
 from .state import HairState
@@ -283,8 +284,9 @@ class HairSimulator:
         """Water between touching strands, then along strands, absorption, drying, drips."""
         st = self.state
         rate = self.config.wetness.diffusion_across
-        if rate > 0.0 and st.saturation.max() > 0.0:
-            self.exchange.run(st, dt, rate, self.water.water_capacity,
+        exchange_dt = exchange_time(st, dt, rate)
+        if exchange_dt > 0.0:
+            self.exchange.run(st, exchange_dt, rate, self.water.water_capacity,
                               frame=(self.head.matrix(), self.head.position))
         self.water.run(st, self.wetness_target, dt, self._rates)
 
@@ -429,7 +431,7 @@ def warm_up(params=None):
                               'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
                               'wetness.initial': 1.0, 'adaptive.enabled': True,
                               'render.strands_per_guide': 2, 'interactions': method})
-        for k in range(4):
+        for k in range(math.ceil(MAX_PERIOD * 60.0) + 1):   # one water exchange at least
             angle = 0.3 * (k + 1)
             tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
             tiny.step(1.0 / 60.0)

@@ -55,6 +55,7 @@ class HairState:
         self.steps = 0
         self.sim_time = 0.0
         self.strand_resets = 0             # strands put back to rest by the fault guard
+        self.exchange_owed = 0.0           # s of water exchange gathered (exchange_time)
         self.wetness_target = 0.0
         self.update_inverse_mass()
 

@@ -53,7 +53,7 @@ from ..sim import dftl
 from ..sim.adaptive import AdaptiveSampler
 from ..sim.cohesion import cohesion_kernel, kernel_c, KERNELS
 from ..sim.density import capped_rho, kernel_w
-from ..sim.exchange import CONTACT
+from ..sim.exchange import CONTACT, exchange_time
 from ..sim.separation import SLOP
 from ..sim.simulator import HairSimulator, STAGES
 
@@ -207,8 +207,9 @@ class BaselinePipeline:
     def _saturation(self, dt):
         """Water exchange across touching strands, then the saturation pass."""
         rate = self.params['wetness.diffusion_across']
-        if rate > 0.0 and self.sim.state.saturation.max() > 0.0:
-            self.exchange(dt, rate)
+        exchange_dt = exchange_time(self.sim.state, dt, rate)   # the simulator's schedule
+        if exchange_dt > 0.0:
+            self.exchange(exchange_dt, rate)
         self.saturation(dt)
 
     def dynamics(self, dt):
