@@ -99,6 +99,8 @@
 
     # keep particles of different strands at least R apart
     collision.strands: true
+    # volume path: strands kept apart by the volume alone (a push where the other strands are denser than where the pull ends) instead of the minimum distance and bridges' drag over contact lists: linear in the hair, but strands in a clump come closer than R (docs/physics.md)
+    collision.packing: false
 
     # initial wetness target (0 dry .. 1 soaked) range 0 .. 1
     wetness.initial: 0.0

@@ -303,3 +303,13 @@ def test_render_strands_are_timed_and_their_target_checked(quick_report):
     for ms, ok in ((2.9, True), (3.1, False)):
         rows = bench.check_targets({'scenes': [{**scene, 'render_ms_median': ms}]})
         assert {t['target']: t['ok'] for t in rows}[target] is ok
+
+
+def test_node_set_reads_the_node_s_parameters_and_refuses_bad_ones():
+    args = bench.parse_args(['--node-set', 'interactions=volume', '--node-set',
+                             'collision.packing=true', '--node-set', 'rate_hz=30'])
+    assert args.node_set == {'interactions': 'volume', 'collision.packing': True,
+                             'rate_hz': 30.0}
+    for bad in ('collision.packing=yes', 'interactions=grid', 'no_such.name=1', 'rate_hz'):
+        with pytest.raises(SystemExit):
+            bench.parse_args(['--node-set', bad])

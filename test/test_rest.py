@@ -32,10 +32,16 @@ def shipped(name):
     return parameters.simulator_values(values)
 
 
+# The ways strands interact: the pair sums, the volume with the minimum distance over contact
+# lists, the volume alone (its packing pressure, ``collision.packing``).
+PATHS = {'pairs': {'interactions': 'pairs'}, 'volume': {'interactions': 'volume'},
+         'packing': {'interactions': 'volume', 'collision.packing': True}}
+
+
 def settle(config, rate_hz, substeps, interactions='pairs'):
     """The config soaked on a still head for ``SECONDS``; returns the simulator and speeds."""
     sim = HairSimulator({**shipped(config), 'wetness.initial': 1.0, 'substeps': substeps,
-                         'interactions': interactions})
+                         **PATHS[interactions]})
     dt = 1.0 / rate_hz
     for _ in range(int(round(SECONDS * rate_hz))):
         sim.step(dt)
@@ -44,7 +50,8 @@ def settle(config, rate_hz, substeps, interactions='pairs'):
 
 
 VOLUME_CASES = ([('wethair', rate, sub, 'volume') for rate in (30, 60) for sub in (1, 2, 4)]
-                + [('two_strands', 30, 2, 'volume'), ('two_strands', 60, 1, 'volume')])
+                + [('two_strands', 30, 2, 'volume'), ('two_strands', 60, 1, 'volume')]
+                + [('wethair', rate, sub, 'packing') for rate, sub in ((30, 2), (60, 1), (60, 4))])
 
 
 @pytest.mark.parametrize('config, rate_hz, substeps, interactions', [

@@ -259,3 +259,32 @@ def test_volume_pull_ignores_the_own_strand():
     st.x[~one] += 1.0                   # the other strand far away, beyond any stencil
     forces = volume_forces(sim, rho)
     np.testing.assert_allclose(forces[one], 0.0, atol=1e-12 * np.abs(forces).max() + 1e-18)
+
+
+def packing_moves(st, push):
+    """The packing pressure's moves of a dry ``st`` (eq. 1 has nothing to pull)."""
+    vol = VolumeCohesionPass(st, 0.016)
+    vol.push = push
+    p = st.x.copy()
+    vol.attract(p, st, st.mass.copy(), 1 / 60, pull=False)
+    return p - st.x
+
+
+def test_packing_pushes_dense_hair_down_its_gradient_and_leaves_loose_hair():
+    """``collision.packing``: in a bundle denser than where the pull ends, particles move away
+    from the bundle's axis, never more than ``push``; roots stay; a loose cloud is left alone."""
+    rng = np.random.default_rng(7)
+    x, counts = random_strands(rng, 400, 16, 0.004, 0.0005)     # 400 strands in 4 mm
+    x[:, 2] += 0.004 * np.tile(np.arange(16), 400)              # along z, 4 mm apart
+    dense = make_state(x, counts)
+    push = 0.0002
+    moves = packing_moves(dense, push)
+    size = np.linalg.norm(moves, axis=1)
+    assert np.mean(size > 0.0) > 0.5                            # most of the bundle is pushed
+    assert size.max() <= push * (1.0 + 1e-9)
+    assert not np.any(moves[dense.strand_offset])               # roots never move
+    outward = dense.x[:, :2] - dense.x[:, :2].mean(axis=0)
+    pushed = size > 0.5 * push
+    assert np.mean(np.sum(moves[pushed, :2] * outward[pushed], axis=1) > 0.0) > 0.9
+    loose_x, loose_counts = random_strands(rng, 40, 16, 0.3, 0.004)   # 40 strands in 30 cm
+    assert not np.any(packing_moves(make_state(loose_x, loose_counts), push))

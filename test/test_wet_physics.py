@@ -16,6 +16,10 @@ R = 0.002          # r_a + r_b for the default hair radius of 1 mm
 
 
 INTERACTIONS = ('pairs', 'volume')
+# The scalp's ways too: the volume alone, its packing pressure instead of the contact lists
+# (it cannot hold figure 3's 2 mm: two strands are not dense at its cells).
+SCALP_PATHS = {'pairs': {'interactions': 'pairs'}, 'volume': {'interactions': 'volume'},
+               'packing': {'interactions': 'volume', 'collision.packing': True}}
 
 
 def two_strands(wetness, interactions='pairs'):
@@ -74,10 +78,10 @@ def lower_half_nearest_other(sim):
     return d.min(axis=1).mean()
 
 
-def shake_and_rest(interactions):
+def shake_and_rest(path):
     """The same scalp, settled dry, then 5 s of head motion and 2 s of rest, dry or wetted."""
     params = {'groom.strands': 200, 'groom.particles_per_strand': 32, 'groom.length': 0.25,
-              'adaptive.enabled': False, 'interactions': interactions}
+              'adaptive.enabled': False, **SCALP_PATHS[path]}
     runs = {}
     for name, wetness in (('dry', 0.0), ('wet', 1.0)):
         sim = HairSimulator(params)
@@ -98,7 +102,7 @@ def shake_and_rest(interactions):
 @pytest.fixture(scope='module')
 def runs_by_path():
     """``shake_and_rest`` on each path of ``interactions``."""
-    return {method: shake_and_rest(method) for method in INTERACTIONS}
+    return {path: shake_and_rest(path) for path in SCALP_PATHS}
 
 
 @pytest.fixture(scope='module')
@@ -106,9 +110,9 @@ def scalp_runs(runs_by_path):
     return runs_by_path['pairs']
 
 
-@pytest.mark.parametrize('interactions', INTERACTIONS)
-def test_wet_scalp_clumps_and_dry_does_not(runs_by_path, interactions):
-    runs = runs_by_path[interactions]
+@pytest.mark.parametrize('path', SCALP_PATHS)
+def test_wet_scalp_clumps_and_dry_does_not(runs_by_path, path):
+    runs = runs_by_path[path]
     dry_start, dry_end, _ = runs['dry']
     wet_start, wet_end, _ = runs['wet']
     assert dry_start == pytest.approx(wet_start)             # same groom, same settling
@@ -117,9 +121,22 @@ def test_wet_scalp_clumps_and_dry_does_not(runs_by_path, interactions):
 
 
 def test_both_paths_clump_alike(runs_by_path):
-    """The wet/dry contrast of the clumping measure: the volume within 20 % of the pairs."""
-    contrast = {method: runs['wet'][1] / runs['dry'][1] for method, runs in runs_by_path.items()}
+    """The wet/dry contrast of the clumping measure: the volume within 20 % of the pairs.
+
+    Measured: pairs 0.70, volume 0.64, volume with its packing pressure 0.59.
+    """
+    contrast = {path: runs['wet'][1] / runs['dry'][1] for path, runs in runs_by_path.items()}
     assert contrast['volume'] == pytest.approx(contrast['pairs'], rel=0.2), contrast
+    assert contrast['packing'] == pytest.approx(contrast['pairs'], rel=0.2), contrast
+
+
+def test_packing_makes_no_contact_list(runs_by_path):
+    """The volume alone keeps the strands apart: the minimum distance lists no contacts, and
+    only the water exchange (every 0.1 s) does."""
+    for name in ('dry', 'wet'):
+        sim = runs_by_path['packing'][name][2]
+        assert sim.separation.list_builds == 0
+    assert runs_by_path['volume']['wet'][2].separation.list_builds > 500
 
 
 def nearest_other_strand(sim):

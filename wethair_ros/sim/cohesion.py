@@ -370,27 +370,30 @@ class _Eq1:
         self._evaluate(state.x, state, rho, 0.0, out, frame)
         return out
 
-    def attract(self, p, state, rho, dt, drag=0.0, frame=None):
+    push = 0.0   # the packing pressure's largest move a substep (m): the volume path's alone
+
+    def attract(self, p, state, rho, dt, drag=0.0, frame=None, pull=True):
         """Move the predicted positions ``p`` (N, 3) by one implicit step of eq. 1 of ``dt``.
 
         Evaluated on ``p`` every substep, after the prediction and before the minimum
         distance: the pull of the positions it acts on, never a stale force (a force computed
         once a step and held over the substeps adds energy every step), and never a move past
         contact (see ``cohesion_pass``). ``drag``: the liquid bridges' rate (1/s), summed with
-        the pull where ``drags`` (the pair path). ``frame``: as in ``forces``.
+        the pull where ``drags`` (the pair path). ``frame``: as in ``forces``. ``pull=False``:
+        no eq. 1, only the packing pressure (``push``, which acts on dry hair too).
         """
         self.drag = float(drag)
-        if self._evaluate(p, state, rho, dt, self.delta_p, frame):
+        if self._evaluate(p, state, rho, dt, self.delta_p, frame, pull):
             p[:state.n] += self.delta_p[:state.n]   # in place, no allocation
 
-    def _evaluate(self, x, state, rho, dt, out, frame):
+    def _evaluate(self, x, state, rho, dt, out, frame, pull=True):
         """Eq. 1 on ``x`` into ``out`` (see ``_pull``); False, ``out`` zeroed, if it is 0.
 
         ``S_mean = -1`` selects the pair mean of the saturations.
         """
         s_global = float(state.saturation[:state.n].mean()) if self.s_mean == 'global' else -1.0
-        scale = self.delta * self.u_atten
-        if s_global == 0.0 or scale == 0.0:
+        scale = self.delta * self.u_atten if pull else 0.0
+        if (s_global == 0.0 or scale == 0.0) and not (dt > 0.0 and self.push > 0.0):
             out[:state.n] = 0.0
             return False
         self._pull(x, state, rho, dt, out, frame, s_global, scale)
@@ -557,7 +560,7 @@ def own_strand_share(strand_offset, strand_count, base, weights, padded, inside,
 
 @njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
 def volume_cohesion(base, weights, inside, order, start, field, dims, values, saturation,
-                    inv_cell, strength, s_global, packed, secant, inv_mass, dt, own, out):
+                    inv_cell, strength, s_global, packed, secant, inv_mass, dt, own, push, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -569,7 +572,10 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
     first), as in the density's gather. ``dt == 0``: ``out[i] = F_i``. ``dt > 0``: the
     implicit diagonal step of ``cohesion_pass`` with a secant stiffness ``K_i = 2 w_i |F_i| /
     secant`` (the volume cannot see the gap to contact; it is taken as ``secant = R``, so a
-    pull moves a particle at most ``R / 2`` a substep).
+    pull moves a particle at most ``R / 2`` a substep), and with ``push > 0`` the packing
+    pressure: a particle whose other strands' hair exceeds ``packed`` by the fraction ``e``
+    moves ``push min(e, 1)`` down its gradient (``collision.packing``: the minimum distance
+    from the volume, without contacts).
     Outside the volume: nothing. Particles are visited in the grid's cell order (``order``,
     ``start``: see ``volume.sort_cells``), so consecutive ones read the same cells.
     """
@@ -617,6 +623,13 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
                 fx *= move
                 fy *= move
                 fz *= move
+                excess = a0 / (rho_i * packed) - 1.0 if rho_i > 0.0 else 0.0
+                slope = math.sqrt(ax * ax + ay * ay + az * az)
+                if push > 0.0 and excess > 0.0 and slope > 0.0 and w_i > 0.0:
+                    away = push * min(excess, 1.0) / slope
+                    fx -= away * ax
+                    fy -= away * ay
+                    fz -= away * az
             out[i, 0] = fx
             out[i, 1] = fy
             out[i, 2] = fz
@@ -680,4 +693,4 @@ class VolumeCohesionPass(_Eq1):
         volume_cohesion(g.base, g.weights, g.inside, g.order, g.start, g.field, g.box_dims,
                         self.values, state.saturation, g.inv_cell,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
-                        state.inv_mass, dt, self.own, out)
+                        state.inv_mass, dt, self.own, self.push if dt > 0.0 else 0.0, out)

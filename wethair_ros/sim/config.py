@@ -157,6 +157,10 @@ SIM_PARAMETERS = (
     P('cohesion.drag', 20.0, 'liquid-bridge drag: rate at which the relative motion of wet '
       'neighbouring strands decays', (0.0, 1e4), unit='1/s'),
     P('collision.strands', True, 'keep particles of different strands at least R apart'),
+    P('collision.packing', False, 'volume path: strands kept apart by the volume alone (a push '
+      'where the other strands are denser than where the pull ends) instead of the minimum '
+      'distance and bridges\' drag over contact lists: linear in the hair, but strands in a '
+      'clump come closer than R (docs/physics.md)'),
     # --- wetness (saturation transport) -----------------------------------------------------
     P('wetness.initial', 0.0, 'initial wetness target (0 dry .. 1 soaked)', (0.0, 1.0)),
     P('wetness.tip_exponent', 1.0, 'saturation profile root->tip: S = target * s^exponent '

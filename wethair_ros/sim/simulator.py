@@ -37,6 +37,8 @@ MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of h
 # interactions: how eqs. 1 and 3 between strands are evaluated.
 DENSITY_PASSES = {'pairs': DensityPass, 'volume': VolumePass}
 COHESION_PASSES = {'pairs': CohesionPass, 'volume': VolumeCohesionPass}
+# The packing pressure's largest move a substep, in units of R (collision.packing).
+PACKING_PUSH = 0.1
 STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
@@ -185,6 +187,8 @@ class HairSimulator:
             self.cohesion = COHESION_PASSES[method](st, **eq1)
         else:
             self.cohesion.configure(st, **eq1)
+        if method == 'volume':
+            self.cohesion.push = PACKING_PUSH * self.cohesion.big_r if c.collision.packing else 0.0
 
     # --- the step -----------------------------------------------------------------------------
     def reset(self):
@@ -274,11 +278,11 @@ class HairSimulator:
         The density of the last step's end (the particles have not moved since), capped.
         """
         st = self.state
-        if not (self.config.cohesion.enabled and st.saturation.max() > 0.0):
-            return False
-        capped_rho(self.density_pass.rho_cohesion, st.mass, self.config.cohesion.rho_max,
-                   self._rho)
-        return True
+        cohesive = bool(self.config.cohesion.enabled and st.saturation.max() > 0.0)
+        if cohesive or self.cohesion.push > 0.0:      # the packing pressure needs it dry too
+            capped_rho(self.density_pass.rho_cohesion, st.mass, self.config.cohesion.rho_max,
+                       self._rho)
+        return cohesive
 
     def _saturation(self, dt):
         """Water between touching strands, then along strands, absorption, drying, drips."""
@@ -295,8 +299,9 @@ class HairSimulator:
         c, st = self.config, self.state
         substeps = self._substeps
         h = dt / substeps
-        separate = c.collision.strands
         cohesive = self._cohesion_density()
+        packing = self.cohesion.push > 0.0           # the volume keeps strands apart instead
+        separate = c.collision.strands and not packing
         self.stage_ms['cohesion'] = 0.0
         # Wet hair is stiffer and more damped (docs/method.md §4), smoothly with saturation.
         np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
@@ -306,15 +311,15 @@ class HairSimulator:
         follow = dftl.internal_friction(c.dynamics.internal_friction, h)
         # The liquid bridges' drag: in eq. 1's pair loop (pairs), else over the contacts.
         bridges = (c.cohesion.drag * h * BRIDGE_GAIN
-                   if cohesive and not self.cohesion.drags else 0.0)
+                   if cohesive and not (self.cohesion.drags or packing) else 0.0)
         for rot_prev, trans_prev, rot, trans in self.head.substep_poses(substeps):
             dftl.predict(st.x, st.v, st.p, st.force, st.mass, st.rest_local, self._bend,
                          self._keep, follow, st.strand_offset, st.strand_count, rot, trans, h,
                          c.dynamics.gravity)
-            if cohesive:
+            if cohesive or packing:
                 t0 = time.perf_counter()
                 self.cohesion.attract(st.p, st, self._rho, h, c.cohesion.drag,
-                                      frame=(rot, trans))
+                                      frame=(rot, trans), pull=cohesive)
                 self.stage_ms['cohesion'] += (time.perf_counter() - t0) * 1e3
             if separate or bridges:
                 self.separation.run(st.p, st, None if separate else 0, drag=bridges,

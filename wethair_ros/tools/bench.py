@@ -77,6 +77,8 @@ def scalp(strands, particles):
             'groom.particles_per_strand': int(particles)}
 
 
+PACKING = {'interactions': 'volume', 'collision.packing': True}
+
 SCENES = {
     'two_strands': ({**HEAD, 'groom.kind': 'two_strands', 'groom.particles_per_strand': 9},
                     'circle'),        # the paper's figs. 3-4: two strands of 9 guides
@@ -92,12 +94,21 @@ SCENES = {
     'scalp_4000x32_wide_volume': ({**scalp(4000, 32), 'head.radius': 0.2,
                                    'interactions': 'volume'}, 'shake'),
     'scalp_10000x16_volume': ({**scalp(10000, 16), 'interactions': 'volume'}, 'shake'),
+    # The volume alone: its packing pressure instead of the contact lists (collision.packing).
+    'scalp_1000x32_packing': ({**scalp(1000, 32), 'render.strands_per_guide': 20, **PACKING},
+                              'shake'),
+    'scalp_4000x32_packing': ({**scalp(4000, 32), **PACKING}, 'shake'),
+    'scalp_4000x32_wide_packing': ({**scalp(4000, 32), 'head.radius': 0.2, **PACKING},
+                                   'shake'),
+    'scalp_10000x16_packing': ({**scalp(10000, 16), **PACKING}, 'shake'),
 }
-NO_BASELINES = {name for name in SCENES if name.endswith(('_wide', '_volume'))}
+NO_BASELINES = {name for name in SCENES if name.endswith(('_wide', '_volume', '_packing'))}
 # Step time ratios the targets bound: (numerator, denominator) scenes.
 SCALING = (('scalp_4000x32', 'scalp_1000x32'), ('scalp_4000x32_wide', 'scalp_1000x32'),
            ('scalp_4000x32_volume', 'scalp_1000x32_volume'),
-           ('scalp_4000x32_wide_volume', 'scalp_1000x32_volume'))
+           ('scalp_4000x32_wide_volume', 'scalp_1000x32_volume'),
+           ('scalp_4000x32_packing', 'scalp_1000x32_packing'),
+           ('scalp_4000x32_wide_packing', 'scalp_1000x32_packing'))
 QUICK_SCENES = {
     'two_strands': SCENES['two_strands'],
     'scalp_100x16': (scalp(100, 16), 'shake'),
@@ -648,8 +659,10 @@ def _measure_running(run, probe, seconds):
     }
 
 
-def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None):
+def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, overrides=None):
     """The node at ``settings.node_scene`` and 60 Hz: rate, CPU, memory, start-up times.
+
+    ``overrides``: more node parameters (``--node-set``), e.g. the path of ``interactions``.
 
     First a warm start (kernels cached by this process), measured for ``node_seconds`` while
     it publishes hair/points every step and hair/markers every second step; then, unless
@@ -657,8 +670,9 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None):
     """
     strands, m = settings.node_scene
     params = {**scalp(strands, m), 'rate_hz': 60.0, 'rerun.mode': rerun_mode,
-              'rerun.path': os.path.join(tmpdir, 'node.rrd')}
+              'rerun.path': os.path.join(tmpdir, 'node.rrd'), **(overrides or {})}
     result = {'strands': strands, 'particles_per_strand': m, 'rate_hz': 60.0,
+              'overrides': dict(overrides or {}),
               'substeps': params['substeps'], 'rerun_mode': rerun_mode,
               'points_decimation': 1, 'markers_decimation': 2,
               'seconds': settings.node_seconds, 'domain_id': domain_id,
@@ -732,15 +746,17 @@ def check_targets(report):
     if mid and mid.get('render_strands'):
         add(f"render strands at 1000x32 ({mid['render_strands']:,} x 32), median ms <= 3",
             mid['render_ms_median'], 3.0)
-    volume = scenes.get('scalp_1000x32_volume')
-    if volume:
-        add('step at 1000x32 (volume), median ms <= 16.7', volume['step_ms_median'], 16.7)
+    for path in ('volume', 'packing'):
+        scene = scenes.get(f'scalp_1000x32_{path}')
+        if scene:
+            add(f'step at 1000x32 ({path}), median ms <= 16.7', scene['step_ms_median'], 16.7)
     for ratio, value in report.get('scaling', {}).items():
         add(f'step {ratio} <= 4.5', value, 4.5)
-    big = scenes.get('scalp_10000x16_volume')
-    if big:
-        add('10000x16 (volume): steps/s >= 30 (moonshot)', 1e3 / big['step_ms_median'], 30.0,
-            at_most=False)
+    for path in ('volume', 'packing'):
+        big = scenes.get(f'scalp_10000x16_{path}')
+        if big:
+            add(f'10000x16 ({path}): steps/s >= 30 (moonshot)', 1e3 / big['step_ms_median'],
+                30.0, at_most=False)
     node = report.get('node')
     if node and (node['strands'], node['particles_per_strand']) == (1000, 32):
         add('node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59',
@@ -870,7 +886,10 @@ def markdown(report):
     if node:
         lines += _section(report, 'The node', f"`python -m wethair_ros.node` at "
                           f"{node['strands']} x {node['particles_per_strand']}, "
-                          f"{node['rate_hz']:g} Hz in {_substeps(node['substeps'])} a step, "
+                          f"{node['rate_hz']:g} Hz in {_substeps(node['substeps'])} a step"
+                          + ''.join(f", `{k}: {v}`" for k, v in node.get('overrides', {}).items())
+                          + ', '
+
                           'driven by the pose player (shake), '
                           f"hair/points every step, hair/markers every 2nd, Rerun "
                           f"{node['rerun_mode']}, measured {node.get('measured_s', 0):.0f} s; "
@@ -940,6 +959,24 @@ def _default_domain_id():
     return int(value) if value.isdigit() else 10 + os.getpid() % 90
 
 
+def node_parameter(text):
+    """``NAME=VALUE`` -> ``(name, value)`` of the node's parameter table, checked."""
+    name, sep, value = text.partition('=')
+    if not (sep and name and value):
+        raise ValueError(f"--node-set takes NAME=VALUE, got '{text}'")
+    if name not in parameters.BY_NAME:
+        raise ValueError(f"--node-set: unknown parameter '{name}'")
+    kind = type(parameters.BY_NAME[name].default)
+    if kind is bool:
+        if value.lower() not in ('true', 'false'):
+            raise ValueError(f"--node-set: {name} takes true or false, got '{value}'")
+        value = value.lower() == 'true'
+    elif kind in (int, float):
+        value = kind(value)
+    parameters.validate({name: value})
+    return name, value
+
+
 def parse_args(argv):
     """Command line of the benchmark."""
     ap = argparse.ArgumentParser(prog='python -m wethair_ros.tools.bench',
@@ -961,12 +998,19 @@ def parse_args(argv):
     ap.add_argument('--node-seconds', type=float, help='node measurement (default 30; quick 5)')
     ap.add_argument('--node-rerun', default='none', choices=('none', 'file'),
                     help="node's rerun.mode (file: a temporary .rrd)")
+    ap.add_argument('--node-set', action='append', default=[], metavar='NAME=VALUE',
+                    help='a node parameter for the node measurement (repeatable), e.g. '
+                    'interactions=volume')
     ap.add_argument('--threads', type=int,
                     help="numba threads here and in the node (default: numba's, one per core)")
     ap.add_argument('--domain-id', type=int, default=_default_domain_id(),
                     help='ROS_DOMAIN_ID of the node measurement (default: $ROS_DOMAIN_ID, '
                     'else a private one)')
     args = ap.parse_args(argv)
+    try:
+        args.node_set = dict(node_parameter(text) for text in args.node_set)
+    except ValueError as err:
+        ap.error(str(err))
     if (args.strands is not None and args.strands < 1) or (
             args.particles is not None and args.particles < 3):
         ap.error('--strands must be >= 1 and --particles >= 3')
@@ -1017,7 +1061,7 @@ def run(args, command='python -m wethair_ros.tools.bench'):
         if not args.no_node:
             report['node'] = measure_node(settings, args.domain_id, args.node_rerun,
                                           cold=not (args.quick or args.no_cold), tmpdir=tmpdir,
-                                          threads=args.threads)
+                                          threads=args.threads, overrides=args.node_set)
     report['load_end'] = _load()
     report['wall_s'] = time.monotonic() - t_start
     report['machine'] = _machine()
