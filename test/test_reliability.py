@@ -414,6 +414,18 @@ def test_more_threads_than_numba_has_are_capped_with_a_warning(context, capfd):
         node.destroy_node()
 
 
+def test_packing_on_the_pair_path_is_warned_about(context, capfd):
+    """``collision.packing`` needs the volume: on the pair path it is said, at start and live."""
+    node = make_node(context, **{'collision.packing': True})
+    try:
+        assert 'collision.packing acts on the volume path only' in capfd.readouterr().err
+        node._apply_parameters([Parameter('interactions', value='volume')])
+        assert 'collision.packing' not in capfd.readouterr().err
+        assert node.sim.cohesion.push > 0.0
+    finally:
+        node.destroy_node()
+
+
 def test_a_pose_in_another_frame_is_accepted_when_frame_checks_are_off(context):
     node = make_node(context, **{'pose.check_frame': False})
     try:

@@ -193,6 +193,26 @@ def test_method_switches_live():
         sim.update_params({'interactions': 'grid'})
 
 
+def test_packing_switches_live_and_only_on_the_volume_path():
+    """``collision.packing`` on: no contact list; off again: the minimum distance lists them;
+    on the pair path it has no volume to act from."""
+    sim = HairSimulator({'groom.strands': 60, 'groom.particles_per_strand': 16,
+                         'wetness.initial': 1.0, 'interactions': 'volume',
+                         'collision.packing': True})
+    for k in range(10):
+        sim.set_head_pose(*vigorous_pose((k + 1) / 60))
+        sim.step(1 / 60)
+    assert sim.cohesion.push > 0.0 and sim.separation.list_builds == 0
+    sim.update_params({'collision.packing': False})
+    sim.step(1 / 60)
+    assert sim.cohesion.push == 0.0 and sim.separation.list_builds > 0
+    sim.update_params({'collision.packing': True, 'interactions': 'pairs'})
+    assert sim.cohesion.push == 0.0
+    sim.update_params({'interactions': 'volume'})
+    assert sim.cohesion.push > 0.0
+    assert np.all(np.isfinite(sim.state.x))
+
+
 # --- eq. 1 ----------------------------------------------------------------------------------
 @pytest.fixture(scope='module')
 def settled_wet():

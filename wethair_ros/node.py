@@ -147,6 +147,7 @@ class WetHairNode(Node):
             f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
             f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
         self._check_threads()
+        self._check_packing()
         self.step_failed = False
         self._step_thread.start()
 
@@ -233,6 +234,12 @@ class WetHairNode(Node):
         if requested > self.sim.threads:
             self._warn('threads', f'threads = {requested}, but the kernels have '
                        f'{self.sim.threads} (one per core numba found): using {self.sim.threads}')
+
+    def _check_packing(self):
+        if self.config['collision.packing'] and self.config['interactions'] != 'volume':
+            self._warn('packing', 'collision.packing acts on the volume path only '
+                       f"(interactions: volume); with {self.config['interactions']} the "
+                       'minimum distance keeps strands apart (collision.strands)')
 
     # --- inputs -------------------------------------------------------------------------------
     def _warn(self, kind, text):
@@ -364,6 +371,8 @@ class WetHairNode(Node):
             self._start_step_timer()
         if 'threads' in changes:
             self._check_threads()
+        if 'collision.packing' in changes or 'interactions' in changes:
+            self._check_packing()
         if 'rerun.decimation' in changes:
             self.rerun.decimation = self.config['rerun.decimation']
         if 'rerun.max_strands' in changes:
