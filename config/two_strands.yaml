@@ -4,6 +4,12 @@
 /**:
   ros__parameters:
     groom.kind: "two_strands"
+    # The exact pair sums and the minimum distance: the volume's cells (6 mm) cannot hold the
+    # 2 mm contact of figure 3, and two strands are never dense enough for its packing push.
+    interactions: "pairs"
+    collision.packing: false
+    rate_hz: 30.0
+    substeps: 2
     groom.particles_per_strand: 9
     groom.length: 0.25
     wetness.initial: 1.0

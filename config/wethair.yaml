@@ -5,13 +5,13 @@
   ros__parameters:
 
     # simulation steps per second (wall clock) [Hz] range 1 .. 1000
-    rate_hz: 30.0
+    rate_hz: 60.0
     # simulated time per step at most: beyond it (a machine that cannot hold rate_hz) the hair is carried with the head and the simulation falls behind the wall clock [s] range 0.001 .. 10
     max_step: 0.1
     # frame of every published message and of the head pose
     frame_id: "world"
     # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in whole substeps of 1/(rate_hz x substeps) range 1 .. 32
-    substeps: 2
+    substeps: 1
     # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
     threads: 0
 
@@ -30,9 +30,9 @@
     # file grooms: particle spacing along a strand, so short strands get few particles (3 at least) and long ones many (256 at most); 0: particles_per_strand each [m] range 0 .. 0.5 (read-only)
     groom.segment_length: 0.008
     # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
-    groom.strands: 200
+    groom.strands: 1000
     # guide particles per strand (root included; file grooms: with segment_length 0) range 3 .. 256 (read-only)
-    groom.particles_per_strand: 32
+    groom.particles_per_strand: 16
     # strand length [m] range 0.005 .. 5 (read-only)
     groom.length: 0.25
     # roots cover the cap up to this polar angle from the crown [deg] range 1 .. 180 (read-only)
@@ -75,7 +75,7 @@
     dynamics.max_speed: 50.0
 
     # hair-hair terms (eqs. 1 and 3 between strands) by exact pair sums, or from a splatted volume (linear in the hair; density a few % off, the pull of eq. 1 about 0.8 of the sum; docs/physics.md) one of pairs | volume
-    interactions: "pairs"
+    interactions: "volume"
 
     # density support alpha * d0 (eq. 3) range 0.5 .. 16
     density.alpha: 4.0
@@ -100,7 +100,7 @@
     # keep particles of different strands at least R apart
     collision.strands: true
     # volume path: strands kept apart by the volume alone (a push where the other strands are denser than where the pull ends) instead of the minimum distance and bridges' drag over contact lists: linear in the hair, but strands in a clump come closer than R (docs/physics.md)
-    collision.packing: false
+    collision.packing: true
 
     # initial wetness target (0 dry .. 1 soaked) range 0 .. 1
     wetness.initial: 0.0
@@ -172,8 +172,8 @@
     rerun.url: "rerun+http://127.0.0.1:9876/proxy"
     # address for rerun.mode 'serve' (read-only)
     rerun.bind: "127.0.0.1"
-    # log every n-th step (6: 5 frames per second at 30 Hz) range 1 .. 1000
-    rerun.decimation: 6
+    # log every n-th step (12: 5 frames per second at 60 Hz) range 1 .. 1000
+    rerun.decimation: 12
     # strands logged per frame (evenly picked) range 0 .. 100000
     rerun.max_strands: 200
     # render strands logged per frame, of the logged strands' (evenly picked) range 0 .. 1e+06

@@ -150,7 +150,7 @@ def test_command_line_picks_scenes():
 def moving_sim():
     """A small wet scalp after half a second of head shaking (strands close to each other)."""
     sim = HairSimulator({'groom.strands': 100, 'groom.particles_per_strand': 12,
-                         'wetness.initial': 1.0})
+                         'wetness.initial': 1.0, 'interactions': 'pairs'})   # the baselines'
     motion = shake()
     for k in range(30):
         sim.set_head_pose(*motion((k + 1) * DT))

@@ -13,7 +13,7 @@ def test_groups_follow_the_names_and_values_are_typed():
     config = SimConfig.from_flat({'dynamics.gravity': 3, 'groom.file_offset': [0, 0, 0.02]})
     assert config.dynamics.gravity == 3.0 and type(config.dynamics.gravity) is float
     assert config.groom.file_offset == (0.0, 0.0, 0.02)
-    assert config.substeps == 2 and config.interactions == 'pairs'
+    assert config.substeps == 1 and config.interactions == 'volume' and config.collision.packing
     defaults = SimConfig()
     for param in SIM_PARAMETERS:        # every parameter of the table, at its default
         group, _, name = param.name.rpartition('.')

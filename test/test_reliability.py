@@ -416,7 +416,7 @@ def test_more_threads_than_numba_has_are_capped_with_a_warning(context, capfd):
 
 def test_packing_on_the_pair_path_is_warned_about(context, capfd):
     """``collision.packing`` needs the volume: on the pair path it is said, at start and live."""
-    node = make_node(context, **{'collision.packing': True})
+    node = make_node(context, **{'collision.packing': True, 'interactions': 'pairs'})
     try:
         assert 'collision.packing acts on the volume path only' in capfd.readouterr().err
         node._apply_parameters([Parameter('interactions', value='volume')])

@@ -161,7 +161,8 @@ def test_the_simulator_counts_clipped_grids(monkeypatch):
     sim.step(1 / 60)
     assert sim.stats()['volume_clipped'] >= 2                 # eq. 3's grid and eq. 1's
     assert np.all(np.isfinite(sim.state.x)) and np.all(np.isfinite(sim.state.density))
-    pairs = HairSimulator({'groom.strands': 50, 'groom.particles_per_strand': 8})
+    pairs = HairSimulator({'groom.strands': 50, 'groom.particles_per_strand': 8,
+                           'interactions': 'pairs'})
     pairs.step(1 / 60)
     assert pairs.stats()['volume_clipped'] == 0
 
@@ -181,7 +182,8 @@ def test_one_and_two_threads_agree(random_state):
 
 
 def test_method_switches_live():
-    sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8})
+    sim = HairSimulator({'groom.strands': 20, 'groom.particles_per_strand': 8,
+                         'interactions': 'pairs'})
     assert isinstance(sim.density_pass, DensityPass) and sim.density_pass.method == 'pairs'
     assert isinstance(sim.cohesion, CohesionPass)
     sim.update_params({'interactions': 'volume'})

@@ -18,7 +18,9 @@ CONTEXT_DOMAIN = 95
 # Scenes whose runs call other passes: soaked and shaking (cohesion, water exchange, head
 # collision, refinement, render strands), the volume density, a scalp groom, the messages.
 SCENES = [{'groom.kind': 'scalp', 'groom.strands': 60, 'groom.particles_per_strand': 12},
-          {'groom.strands': 40, 'groom.particles_per_strand': 8, 'interactions': 'volume'}]
+          {'groom.strands': 40, 'groom.particles_per_strand': 8, 'interactions': 'volume',
+           'collision.packing': False},
+          {'groom.strands': 40, 'groom.particles_per_strand': 8, 'interactions': 'pairs'}]
 
 
 def compiled():

@@ -144,7 +144,8 @@ class WetHairNode(Node):
                       f'({counts.min()} to {counts.max()} particles, {counts.sum()} in all)')
         self.get_logger().info(
             f"simulating {self.sim.state.n_strands} strands {per_strand} at "
-            f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substeps) in frame "
+            f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substep"
+            f"{'s' if self.config['substeps'] != 1 else ''} a step) in frame "
             f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
         self._check_threads()
         self._check_packing()

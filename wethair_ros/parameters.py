@@ -12,7 +12,7 @@ from .sim.config import defaults as _defaults, validate as _validate
 P = Param
 NODE_LOOP = (
     # --- node loop -------------------------------------------------------------------------
-    P('rate_hz', 30.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
+    P('rate_hz', 60.0, 'simulation steps per second (wall clock)', (1.0, 1000.0), unit='Hz'),
     P('max_step', 0.1, 'simulated time per step at most: beyond it (a machine that cannot hold '
       'rate_hz) the hair is carried with the head and the simulation falls behind the wall '
       'clock', (0.001, 10.0), unit='s'),
@@ -42,7 +42,7 @@ NODE_OUTPUTS = (
     P('rerun.url', 'rerun+http://127.0.0.1:9876/proxy', "viewer for rerun.mode 'connect'",
       read_only=True),
     P('rerun.bind', '127.0.0.1', "address for rerun.mode 'serve'", read_only=True),
-    P('rerun.decimation', 6, 'log every n-th step (6: 5 frames per second at 30 Hz)', (1, 1000)),
+    P('rerun.decimation', 12, 'log every n-th step (12: 5 frames per second at 60 Hz)', (1, 1000)),
     P('rerun.max_strands', 200, 'strands logged per frame (evenly picked)', (0, 100000)),
     P('rerun.max_render_strands', 1000, 'render strands logged per frame, of the logged '
       "strands' (evenly picked)", (0, 1000000)),

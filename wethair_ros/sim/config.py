@@ -78,7 +78,7 @@ class Param:
 
 P = Param
 SIM_PARAMETERS = (
-    P('substeps', 2, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
+    P('substeps', 1, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
       'the last one in whole substeps of 1/(rate_hz x substeps)', (1, 32)),
     P('threads', 0, 'threads of the simulation kernels (0 = all numba has, one per core); fewer '
       'leave cores to the rest of the robot', (0, 1024)),
@@ -101,9 +101,9 @@ SIM_PARAMETERS = (
     P('groom.segment_length', 0.008, 'file grooms: particle spacing along a strand, so short '
       'strands get few particles (3 at least) and long ones many (256 at most); 0: '
       'particles_per_strand each', (0.0, 0.5), read_only=True, unit='m'),
-    P('groom.strands', 200, 'guide strands on the scalp cap (file: at most this many)',
+    P('groom.strands', 1000, 'guide strands on the scalp cap (file: at most this many)',
       (1, 100000), read_only=True),
-    P('groom.particles_per_strand', 32, 'guide particles per strand (root included; file grooms: '
+    P('groom.particles_per_strand', 16, 'guide particles per strand (root included; file grooms: '
       'with segment_length 0)', (3, 256), read_only=True),
     P('groom.length', 0.25, 'strand length', (0.005, 5.0), read_only=True, unit='m'),
     P('groom.cap_angle_deg', 110.0, 'roots cover the cap up to this polar angle from the crown',
@@ -139,7 +139,7 @@ SIM_PARAMETERS = (
     P('dynamics.max_speed', 50.0, 'a particle faster than this resets its strand (fault guard)',
       (0.1, 1e4), unit='m/s'),
     # --- density, cohesion -----------------------------------------------------------------
-    P('interactions', 'pairs', 'hair-hair terms (eqs. 1 and 3 between strands) by exact pair '
+    P('interactions', 'volume', 'hair-hair terms (eqs. 1 and 3 between strands) by exact pair '
       'sums, or from a splatted volume (linear in the hair; density a few % off, the pull of '
       'eq. 1 about 0.8 of the sum; docs/physics.md)', choices=('pairs', 'volume')),
     P('density.alpha', 4.0, 'density support alpha * d0 (eq. 3)', (0.5, 16.0)),
@@ -157,7 +157,7 @@ SIM_PARAMETERS = (
     P('cohesion.drag', 20.0, 'liquid-bridge drag: rate at which the relative motion of wet '
       'neighbouring strands decays', (0.0, 1e4), unit='1/s'),
     P('collision.strands', True, 'keep particles of different strands at least R apart'),
-    P('collision.packing', False, 'volume path: strands kept apart by the volume alone (a push '
+    P('collision.packing', True, 'volume path: strands kept apart by the volume alone (a push '
       'where the other strands are denser than where the pull ends) instead of the minimum '
       'distance and bridges\' drag over contact lists: linear in the hair, but strands in a '
       'clump come closer than R (docs/physics.md)'),

@@ -420,22 +420,29 @@ class HairSimulator:
         return self.head.to_world(st.rest_local[st.strand_offset])
 
 
+# Every way strands interact (each calls other kernels): pairs, the volume with the minimum
+# distance, the volume alone.
+WARM_UP_PATHS = ({'interactions': 'pairs', 'collision.packing': False},
+                 {'interactions': 'volume', 'collision.packing': False},
+                 {'interactions': 'volume', 'collision.packing': True})
+
+
 def warm_up(params=None):
     """Compile (or load from numba's cache) the kernels of every pass, on a tiny scene.
 
     Kernels are compiled per argument type, not size or value, so this is all a real groom
     needs; which ones a run calls depends only on the passes that run. A dry first step skips
     cohesion and the water exchange, and still hair skips the head collision and refinement:
-    two soaked strands thick enough to touch, on a turning head, run them all, with each
-    ``interactions``, with render strands. Otherwise they would compile in the middle of a
-    run (seconds each on a cold cache). Returns the last tiny simulator, for warming what
-    reads its output.
+    two soaked strands thick enough to touch, on a turning head, run them all, in each way
+    strands interact (``WARM_UP_PATHS``), with render strands. Otherwise they would compile in
+    the middle of a run (seconds each on a cold cache). Returns the last tiny simulator, for
+    warming what reads its output.
     """
-    for method in DENSITY_PASSES:
+    for path in WARM_UP_PATHS:
         tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
                               'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
                               'wetness.initial': 1.0, 'adaptive.enabled': True,
-                              'render.strands_per_guide': 2, 'interactions': method})
+                              'render.strands_per_guide': 2, **path})
         for k in range(math.ceil(MAX_PERIOD * 60.0) + 1):   # one water exchange at least
             angle = 0.3 * (k + 1)
             tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))

@@ -68,7 +68,11 @@ MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
 # Every scene soaked (wetness 1) with the head moving, stepped at 60 Hz in one DFTL substep:
 # substeps of 1/60 s, as the shipped config's (30 Hz x 2), on which the physics tests hold too.
 SUBSTEPS = 1
-HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0, 'substeps': SUBSTEPS}
+# The scenes name their path: the pair sums with the minimum distance unless they say so
+# (the baselines are of that path); the node runs the default path.
+PAIRS = {'interactions': 'pairs', 'collision.packing': False}
+HEAD = {'head.radius': 0.1, 'groom.length': 0.25, 'wetness.initial': 1.0, 'substeps': SUBSTEPS,
+        **PAIRS}
 
 
 def scalp(strands, particles):
@@ -669,7 +673,8 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, ov
     ``cold`` is false, a start with an empty ``NUMBA_CACHE_DIR`` (everything compiled).
     """
     strands, m = settings.node_scene
-    params = {**scalp(strands, m), 'rate_hz': 60.0, 'rerun.mode': rerun_mode,
+    params = {**{k: v for k, v in scalp(strands, m).items() if k not in PAIRS},
+              'rate_hz': 60.0, 'rerun.mode': rerun_mode,
               'rerun.path': os.path.join(tmpdir, 'node.rrd'), **(overrides or {})}
     result = {'strands': strands, 'particles_per_strand': m, 'rate_hz': 60.0,
               'overrides': dict(overrides or {}),
@@ -774,6 +779,15 @@ def _section(report, title, note=''):
     if note:
         lines.append(note)
     return lines + ['']
+
+
+def _node_path(overrides):
+    """The node's path of ``interactions`` and the other parameters it was given."""
+    values = {**parameters.defaults(), **overrides}
+    shown = {'interactions': values['interactions'],
+             'collision.packing': str(values['collision.packing']).lower(), **{
+                 k: v for k, v in overrides.items() if k not in PAIRS}}
+    return ', '.join(f'`{k}: {v}`' for k, v in shown.items())
 
 
 def _substeps(count):
@@ -886,10 +900,8 @@ def markdown(report):
     if node:
         lines += _section(report, 'The node', f"`python -m wethair_ros.node` at "
                           f"{node['strands']} x {node['particles_per_strand']}, "
-                          f"{node['rate_hz']:g} Hz in {_substeps(node['substeps'])} a step"
-                          + ''.join(f", `{k}: {v}`" for k, v in node.get('overrides', {}).items())
-                          + ', '
-
+                          f"{node['rate_hz']:g} Hz in {_substeps(node['substeps'])} a step, "
+                          + _node_path(node.get('overrides', {})) + ', '
                           'driven by the pose player (shake), '
                           f"hair/points every step, hair/markers every 2nd, Rerun "
                           f"{node['rerun_mode']}, measured {node.get('measured_s', 0):.0f} s; "
