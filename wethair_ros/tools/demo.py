@@ -1,9 +1,10 @@
 """``make demo``: the node and the pose player as two processes, for a fixed time.
 
-Runs ``wethair_node`` (default parameters: 200 strands x 32 particles at 30 Hz) and
+Runs ``wethair_node`` (the default scene: 1,000 strands x 16 particles at 60 Hz) and
 ``wethair_pose_player`` (a head shake, and a wetness cycle dry -> wet -> drying) for
 ``--seconds`` (20 by default), writes the Rerun recording ``wethair.rrd``, stops both with
-SIGINT, prints a summary and how to open the recording. Exits 0 when both processes did.
+SIGINT, prints a summary, the node's share of the cores and how to open the recording. Exits
+0 when both processes did.
 """
 
 import argparse
@@ -16,6 +17,15 @@ import tempfile
 import time
 
 from wethair_ros.tools.processes import child_env, stop_process
+
+
+def cpu_seconds(pid):
+    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``); NaN elsewhere."""
+    try:
+        fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return float('nan')
 
 
 def main(argv=None):
@@ -52,15 +62,23 @@ def main(argv=None):
     player = subprocess.Popen(player_cmd, env=env, stdout=subprocess.DEVNULL,
                               stderr=subprocess.STDOUT)
     try:
-        end = time.monotonic() + args.seconds
+        start, cpu_start = time.monotonic(), cpu_seconds(node.pid)
+        end = start + args.seconds
         while time.monotonic() < end and node.poll() is None:
             time.sleep(0.2)
+        cpu_used = cpu_seconds(node.pid) - cpu_start if node.poll() is None else None
+        wall = time.monotonic() - start
     finally:
         player_status = stop_process(player, 20.0)
         node_status = stop_process(node, 20.0)
     text = pathlib.Path(log.name).read_text()
     summary = re.search(r'\] \[wethair\]: (\d+ steps, .*)', text)
     print('demo: ' + (summary.group(1) if summary else 'the node printed no summary'))
+    if cpu_used is not None and cpu_used >= 0.0:
+        cores = os.cpu_count() or 1
+        left = 100 * (1 - cpu_used / (wall * cores))
+        print(f'demo: the node used {100 * cpu_used / wall:.0f} % of a core while running, '
+              f'{left:.0f} % of the {cores} cores left to the rest')
     if node_status != 0 or player_status != 0 or not recording.exists():
         print(f'demo: FAILED (node exit {node_status}, player exit {player_status}); node log:')
         print(text[-4000:])
