@@ -213,6 +213,8 @@ def test_packing_switches_live_and_only_on_the_volume_path():
     sim.update_params({'interactions': 'volume'})
     assert sim.cohesion.push > 0.0
     assert np.all(np.isfinite(sim.state.x))
+    with pytest.raises(ValueError, match='needs the volume'):
+        CohesionPass(sim.state).set_packing(True)
 
 
 # --- eq. 1 ----------------------------------------------------------------------------------

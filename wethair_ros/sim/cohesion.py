@@ -372,6 +372,12 @@ class _Eq1:
 
     push = 0.0   # the packing pressure's largest move a substep (m): the volume path's alone
 
+    def set_packing(self, on):
+        """``collision.packing``: the packing pressure on (the volume path) or off."""
+        if on and self.method != 'volume':
+            raise ValueError('the packing pressure needs the volume (interactions: volume)')
+        self.push = PACKING_PUSH * self.big_r if on else 0.0
+
     def attract(self, p, state, rho, dt, drag=0.0, frame=None, pull=True):
         """Move the predicted positions ``p`` (N, 3) by one implicit step of eq. 1 of ``dt``.
 
@@ -453,6 +459,9 @@ VOLUME_CELL = 0.45        # cells of VOLUME_CELL x eq. 1's support, chosen by me
 # The pull fades to 0 where the other strands' hair reaches this fraction of close packing
 # (the pair kernel's pull is 0 at contact); measured: 1.0 and 0.5 left soaked hair moving.
 PACKED_FRACTION = 0.25
+# collision.packing: past that density a particle moves at most this many R a substep down the
+# gradient; measured: 0.5 kept 12 % of a soaked 4,000 x 32 scalp moving on a still head.
+PACKING_PUSH = 0.1
 
 
 @njit(cache=True, parallel=True)
@@ -623,13 +632,14 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
                 fx *= move
                 fy *= move
                 fz *= move
-                excess = a0 / (rho_i * packed) - 1.0 if rho_i > 0.0 else 0.0
-                slope = math.sqrt(ax * ax + ay * ay + az * az)
-                if push > 0.0 and excess > 0.0 and slope > 0.0 and w_i > 0.0:
-                    away = push * min(excess, 1.0) / slope
-                    fx -= away * ax
-                    fy -= away * ay
-                    fz -= away * az
+                excess = a0 / (rho_i * packed) - 1.0 if push > 0.0 and rho_i > 0.0 else 0.0
+                if excess > 0.0 and w_i > 0.0:
+                    slope = math.sqrt(ax * ax + ay * ay + az * az)
+                    if slope > 0.0:
+                        away = push * min(excess, 1.0) / slope
+                        fx -= away * ax
+                        fy -= away * ay
+                        fz -= away * az
             out[i, 0] = fx
             out[i, 1] = fy
             out[i, 2] = fz
@@ -693,4 +703,4 @@ class VolumeCohesionPass(_Eq1):
         volume_cohesion(g.base, g.weights, g.inside, g.order, g.start, g.field, g.box_dims,
                         self.values, state.saturation, g.inv_cell,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
-                        state.inv_mass, dt, self.own, self.push if dt > 0.0 else 0.0, out)
+                        state.inv_mass, dt, self.own, self.push, out)

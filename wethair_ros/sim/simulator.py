@@ -37,8 +37,6 @@ MASS_DRY = 1e-4   # kg per guide particle (a guide strand stands for a wisp of h
 # interactions: how eqs. 1 and 3 between strands are evaluated.
 DENSITY_PASSES = {'pairs': DensityPass, 'volume': VolumePass}
 COHESION_PASSES = {'pairs': CohesionPass, 'volume': VolumeCohesionPass}
-# The packing pressure's largest move a substep, in units of R (collision.packing).
-PACKING_PUSH = 0.1
 STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
@@ -187,8 +185,7 @@ class HairSimulator:
             self.cohesion = COHESION_PASSES[method](st, **eq1)
         else:
             self.cohesion.configure(st, **eq1)
-        if method == 'volume':
-            self.cohesion.push = PACKING_PUSH * self.cohesion.big_r if c.collision.packing else 0.0
+        self.cohesion.set_packing(c.collision.packing and method == 'volume')
 
     # --- the step -----------------------------------------------------------------------------
     def reset(self):

@@ -55,7 +55,7 @@ import numpy as np
 from . import baselines
 from .. import parameters
 from ..interface import diagnostic_values
-from .processes import child_env, stop_process
+from .processes import child_env, cpu_seconds, stop_process
 from ..sim.adaptive import max_turn_angle
 from ..motion import circle, shake
 from ..sim.simulator import HairSimulator
@@ -468,12 +468,6 @@ def adaptive_vs_uniform(settings):
 # The node
 # ------------------------------------------------------------------------------------------
 
-def _proc_cpu_seconds(pid):
-    with open(f'/proc/{pid}/stat') as f:
-        fields = f.read().rsplit(')', 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')   # utime + stime
-
-
 def _proc_rss_mb(pid):
     with open(f'/proc/{pid}/status') as f:
         for line in f:
@@ -634,7 +628,7 @@ def _stop_player(player):
 def _measure_running(run, probe, seconds):
     """Rate, CPU and memory of a node that has published, over ``seconds``."""
     pid = run.proc.pid
-    t0, cpu0 = time.monotonic(), _proc_cpu_seconds(pid)
+    t0, cpu0 = time.monotonic(), cpu_seconds(pid)
     rss = [(t0, _proc_rss_mb(pid))]
     t_end = t0 + seconds
     while time.monotonic() < t_end and run.proc.poll() is None:
@@ -642,7 +636,7 @@ def _measure_running(run, probe, seconds):
         if run.proc.poll() is None:
             rss.append((time.monotonic(), _proc_rss_mb(pid)))
     t1 = time.monotonic()
-    cpu1 = _proc_cpu_seconds(pid) if run.proc.poll() is None else cpu0
+    cpu1 = cpu_seconds(pid) if run.proc.poll() is None else cpu0
     diag = [v for t, v in probe.diagnostics if t0 + 1.5 <= t <= t1]   # full windows only
     rates = [v['steps_per_second'] for v in diag]
     step_ms = [v['step_ms'] for v in diag if 'step_ms' in v]

@@ -16,16 +16,7 @@ import sys
 import tempfile
 import time
 
-from wethair_ros.tools.processes import child_env, stop_process
-
-
-def cpu_seconds(pid):
-    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``); NaN elsewhere."""
-    try:
-        fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-    except (OSError, IndexError, ValueError):
-        return float('nan')
+from wethair_ros.tools.processes import child_env, cpu_seconds, stop_process
 
 
 def main(argv=None):

@@ -1,4 +1,4 @@
-"""Child processes of the demo, benchmark, soak and tests: environment, and a Ctrl-C stop."""
+"""Child processes of the demo, benchmark, soak and tests: environment, CPU, a Ctrl-C stop."""
 
 import os
 import pathlib
@@ -45,3 +45,12 @@ def stop_process(proc, timeout, sig=signal.SIGINT):
         proc.kill()
         proc.wait()
         return None
+
+
+def cpu_seconds(pid):
+    """User + system CPU seconds of process ``pid`` so far (Linux ``/proc``); NaN elsewhere."""
+    try:
+        fields = pathlib.Path(f'/proc/{pid}/stat').read_text().rsplit(')', 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return float('nan')
