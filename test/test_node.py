@@ -147,12 +147,18 @@ def test_reset_service_puts_strands_back(node, probe):
         guides = pts[pts['refined'] == 0]
         return np.abs(np.column_stack([guides['x'], guides['y'], guides['z']])
                       - groom.rest_local).max()
-    for k in range(40):                           # swing the head to move the hair
-        pub.publish(pose_msg([0, 0, 0], quat_from_axis_angle([0, 0, 1], 0.8 * (k % 2))))
-        probe.spin_for(0.03)
-    for _ in range(10):                           # best effort: say it more than once
-        pub.publish(pose_msg([0, 0, 0], [0, 0, 0, 1]))
-        probe.spin_for(0.02)
+    # Swing the head to move the hair, then back to the rest pose (best effort: said more than
+    # once). How far the hair is left from rest depends on where the swing's last steps fell
+    # (9 mm once, in a CI run); swing again, up to three times, until it is over 1 cm away.
+    for _ in range(3):
+        for k in range(40):
+            pub.publish(pose_msg([0, 0, 0], quat_from_axis_angle([0, 0, 1], 0.8 * (k % 2))))
+            probe.spin_for(0.03)
+        for _ in range(10):
+            pub.publish(pose_msg([0, 0, 0], [0, 0, 0, 1]))
+            probe.spin_for(0.02)
+        if deviation() > 0.01:
+            break
     assert deviation() > 0.01                     # the hair really was moved
     client = probe.node.create_client(Trigger, '/wethair/reset')
     response = probe.call(client, Trigger.Request())
