@@ -118,7 +118,7 @@ def saturation_level(saturation):
     return level.astype(np.intp)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _level(saturation):
     """:func:`saturation_level` of one saturation (in float64, so the same result)."""
     level = saturation if saturation > 0.0 else 0.0      # NaN -> 0, like fmax
@@ -163,7 +163,7 @@ def _fill_points(words, output):
     ints[:, 7] = np.take(PACKED_RGB, saturation_level(output.saturation))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _point_rows(positions, saturation, density, strand, refined, packed_rgb, words, ints):
     """Fill the rows of ``words`` / ``ints`` (two views of one (K, 8) buffer); return rows.
 
@@ -555,13 +555,13 @@ def _marker_array_cdr_numpy(output, stamp, frame_id, head, max_strands, previous
     return cdr.getvalue()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _finite_row(positions, i):
     return (math.isfinite(positions[i, 0]) and math.isfinite(positions[i, 1])
             and math.isfinite(positions[i, 2]))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _count_segments(positions, n_points, curve_index, curve_offset, curve_count, picked,
                     strands_per_marker, per_marker):
     """Add the finite segments of drawn strand ``j`` to ``per_marker[j // strands_per_marker]``.
@@ -591,7 +591,7 @@ def _count_segments(positions, n_points, curve_index, curve_offset, curve_count,
 _FILLED, _OUT_OF_RANGE, _NOT_FINITE = 0, 1, 2     # results of _fill_line_vertices
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _fill_line_vertices(positions, n_points, saturation, palette, curve_index, curve_offset,
                         curve_count, picked, strands_per_marker, xyz_start, rgba_start,
                         xyz, rgba, expect_finite):

@@ -5,6 +5,10 @@ One module per idea of the paper: ``dftl`` (strand dynamics), ``neighbours`` (sp
 ``separation`` (the minimum distance between strands), ``exchange`` (water across touching
 strands), ``saturation`` (water along strands, absorption, drips, drying), ``adaptive``
 (Bezier refinement, eq. 4). ``simulator.HairSimulator`` runs them in order.
+
+Every kernel is compiled ``nogil``: a step runs on a thread of its own in the node, and its
+executor thread (poses at 100 Hz, diagnostics) takes the GIL while a kernel runs instead of
+waiting for the kernel to return, or making the step wait for it after.
 """
 
 import os

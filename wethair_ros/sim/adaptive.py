@@ -109,7 +109,7 @@ def max_turn_angle(output):
 # Numba kernels
 # ------------------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _corner_particles(angle, step, kmax):
     """Bezier particles for a corner bent by ``angle`` degrees (at least 1, at most kmax)."""
     if step <= 0.0:
@@ -118,7 +118,7 @@ def _corner_particles(angle, step, kmax):
     return min(max(k, 1), kmax)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _want_kernel(x, saturation, density_other, strand_offset, strand_count, was_refined,
                  angle_on, angle_off, step, kmax, density_eps, enabled, angle, want_k):
     """Bend angle and wanted Bezier particles of every guide (the three conditions)."""
@@ -151,7 +151,7 @@ def _want_kernel(x, saturation, density_other, strand_offset, strand_count, was_
                 want_k[i] = 0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _count_refined(k, strand_offset, strand_count):
     """Refined particles of corners ``k``: their samples plus the distinct midpoints."""
     total = 0
@@ -165,13 +165,13 @@ def _count_refined(k, strand_offset, strand_count):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sorts_before(a, b, angle):
     """Sharper first, then lower index: a strict total order of corners."""
     return angle[a] > angle[b] or (angle[a] == angle[b] and a < b)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _sift_down(order, root, end, angle):
     """Restore the heap below ``root`` (the heap's top is the corner that sorts last)."""
     while True:
@@ -187,7 +187,7 @@ def _sift_down(order, root, end, angle):
             return
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _heap_sort(order, m, angle):
     """Sort ``order[:m]`` sharpest first, in place (no allocation)."""
     for start in range((m - 2) // 2, -1, -1):
@@ -197,7 +197,7 @@ def _heap_sort(order, m, angle):
         _sift_down(order, 0, end - 1, angle)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _select_kernel(angle, want_k, strand_offset, strand_count, budget, order, accept_k):
     """Accept the sharpest wanted corners that fit the budget; return (wanted, produced)."""
     wanted = _count_refined(want_k, strand_offset, strand_count)
@@ -228,7 +228,7 @@ def _select_kernel(angle, want_k, strand_offset, strand_count, budget, order, ac
     return wanted, budget - remaining
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _layout_kernel(accept_k, strand_offset, strand_count, block_start, curve_start,
                    curve_offset, curve_count):
     """Exclusive prefix sums of the per-guide blocks in the points and the curve arrays."""
@@ -249,7 +249,7 @@ def _layout_kernel(accept_k, strand_offset, strand_count, block_start, curve_sta
     return point, vertex
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _write_point(dst, x, v, sat, rho, i0, i1, i2, w0, w1, w2, strand, refined, out_x, out_v,
                  out_s, out_rho, out_strand, out_refined):
     """Blend three guides into output particle ``dst`` of ``strand`` (``refined``: 1 or 0)."""
@@ -262,7 +262,7 @@ def _write_point(dst, x, v, sat, rho, i0, i1, i2, w0, w1, w2, strand, refined, o
     out_refined[dst] = refined
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _fill_kernel(x, v, sat, rho, strand_offset, strand_count, accept_k, block_start,
                  curve_start, out_x, out_v, out_s, out_rho, out_strand, out_refined,
                  curve_index, was_refined):

@@ -84,14 +84,14 @@ DELTA = 0.08              # the paper's adhesion coefficient
 
 
 # --- eq. 2 --------------------------------------------------------------------------------
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _cube_bump(u):
     """``(1 - u)^3 u^3``."""
     t = (1.0 - u) * u
     return t * t * t
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _akinci(u, norm):
     """Akinci 2013's cohesion kernel at ``u = q / h``, times ``norm = 32 / h^3``.
 
@@ -105,7 +105,7 @@ def _akinci(u, norm):
     return norm * a
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _kernel(code, r, big_r, h, inv_h, norm):
     """``kernel_c`` with ``1 / h`` and ``32 / h^3`` precomputed."""
     if not r > big_r:
@@ -128,7 +128,7 @@ def _kernel(code, r, big_r, h, inv_h, norm):
     return norm * _cube_bump(0.5 + 0.5 * (r - big_r) / (h - big_r))
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def kernel_c(code, r, big_r, h):
     """Eq. 2's ``C(r)`` in the reading ``code`` (see the module docstring), >= 0."""
     return _kernel(code, r, big_r, h, 1.0 / h, 32.0 / (h * h * h))
@@ -182,7 +182,7 @@ def cohesion_kernel(r, big_r, h, reading='shifted'):
 
 
 # --- eq. 1 --------------------------------------------------------------------------------
-@njit(cache=True, fastmath=FASTMATH, error_model='numpy')
+@njit(cache=True, nogil=True, fastmath=FASTMATH, error_model='numpy')
 def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, ui, vi, wwi, lo, hi, runs, sx, sy, sz,
                   s_strand, s_radius, s_sat, s_rho, s_w, su, sv, sw, inv_h, norm, scale,
                   s_global, inv_support2, rate_dt):
@@ -230,7 +230,7 @@ def _shifted_pull(xi, yi, zi, ri, si, rhoi, wi, strand_i, ui, vi, wwi, lo, hi, r
     return fx, fy, fz, stiff, gx, gy, gz, c_sum
 
 
-@njit(cache=True, error_model='numpy')
+@njit(cache=True, nogil=True, error_model='numpy')
 def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w, su, sv, sw,
               code, h, support2, scale, s_global, rate_dt):
     """``_shifted_pull`` in any reading of eq. 2, for sorted particle ``k`` (scalar)."""
@@ -265,7 +265,7 @@ def _any_pull(k, lo, hi, runs, sx, sy, sz, s_strand, s_radius, s_sat, s_rho, s_w
     return fx, fy, fz, stiff, gx, gy, gz, c_sum
 
 
-@njit(cache=True, parallel=True, error_model='numpy')
+@njit(cache=True, nogil=True, parallel=True, error_model='numpy')
 def cohesion_pass(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                   lo_runs, hi_runs, s_strand, s_radius, s_sat, s_rho, s_w, code, h, support,
                   scale, s_global, dt, su, sv, sw, drag, out):
@@ -464,7 +464,7 @@ PACKED_FRACTION = 0.25
 PACKING_PUSH = 0.1
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def fill_channels(n, rho, saturation, values):
     """Each particle's row of the cohesion volume (see ``RHO, SAT_RHO``)."""
     for i in prange(n):
@@ -472,13 +472,13 @@ def fill_channels(n, rho, saturation, values):
         values[i, SAT_RHO] = saturation[i] * rho[i]
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _slope(f, c):
     """Slope of weight ``c`` of a quadratic B-spline stencil with ``f = w_2 - w_0``."""
     return f - 0.5 if c == 0 else (-2.0 * f if c == 1 else 0.5 + f)
 
 
-@njit(cache=True, inline='always', fastmath=FASTMATH)
+@njit(cache=True, nogil=True, inline='always', fastmath=FASTMATH)
 def _gather_gradients(base, weights, field, i, ny, nz):
     """``A`` and ``grad A``, ``grad B`` (per unit cell) at particle ``i`` from ``field``.
 
@@ -520,7 +520,7 @@ def _gather_gradients(base, weights, field, i, ny, nz):
     return a0, ax, ay, az, bx, by, bz
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
 def own_strand_share(strand_offset, strand_count, base, weights, padded, inside, values,
                      window, own):
     """Each particle's own strand's share of ``_gather_gradients``, exactly, into ``own``.
@@ -567,7 +567,7 @@ def own_strand_share(strand_offset, strand_count, base, weights, padded, inside,
             own[i, 6] = bz
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
+@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
 def volume_cohesion(base, weights, inside, order, start, field, dims, values, saturation,
                     inv_cell, strength, s_global, packed, secant, inv_mass, dt, own, push, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
@@ -595,7 +595,7 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
             out[i, 0] = 0.0
             out[i, 1] = 0.0
             out[i, 2] = 0.0
-    located = start[dims[0] * ny * nz]
+    located = start[dims[0] * ny]
     for chunk in prange(CHUNKS):
         k0, k1 = chunk_range(chunk, located, CHUNKS)
         for k in range(k0, k1):

@@ -39,7 +39,7 @@ SLABS = 4   # z slabs per cell of the density grid: 25 % fewer candidates than 2
 REFERENCES = ('rest', 'isolated')
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
 def density_kernel(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, h,
                    sorted_mass, sorted_strand, lo_runs, hi_runs, acc, acc_other):
     """Eq. 3 for the first ``n`` particles of a built grid (cell size >= ``h``), self terms aside.

@@ -28,21 +28,21 @@ STIFFNESS_DT_REF = 1.0 / 60.0   # stiffness values are "fraction per 1/60 s"
 COLLISION_ITERATIONS = 8
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _rotate(rot, v0, v1, v2):
     return (rot[0, 0] * v0 + rot[0, 1] * v1 + rot[0, 2] * v2,
             rot[1, 0] * v0 + rot[1, 1] * v1 + rot[1, 2] * v2,
             rot[2, 0] * v0 + rot[2, 1] * v1 + rot[2, 2] * v2)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _rotate_t(rot, v0, v1, v2):
     return (rot[0, 0] * v0 + rot[1, 0] * v1 + rot[2, 0] * v2,
             rot[0, 1] * v0 + rot[1, 1] * v1 + rot[2, 1] * v2,
             rot[0, 2] * v0 + rot[1, 2] * v1 + rot[2, 2] * v2)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _slide_onto_surface(a0, a1, a2, l0, l1, l2, r, length):
     """Point at ``length`` from the leader ``a`` on the head surface, nearest to ``l``.
 
@@ -91,7 +91,7 @@ def internal_friction(rate, dt):
     return 1.0 - np.exp(-rate * dt)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def predict(x, v, p, force, mass, rest_local, bend, keep, follow, strand_offset, strand_count,
             rot, trans, dt, gravity):
     """Pass 1: predicted positions ``p`` (roots from the head pose, then the bending spring).
@@ -122,7 +122,7 @@ def predict(x, v, p, force, mass, rest_local, bend, keep, follow, strand_offset,
             p[i, 2] += a * (p[i - 1, 2] + e2 - p[i, 2])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def follow_the_leader(x, p, correction, contact, rest_length, strand_offset, strand_count,
                       rot, trans, semi_axes, collide):
     """Pass 2: FTL projection root to tip with head collision; returns nothing.
@@ -170,7 +170,7 @@ def follow_the_leader(x, p, correction, contact, rest_length, strand_offset, str
             contact[i] = touched
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def update_velocities(x, v, p, correction, contact, strand_offset, strand_count, rot, trans,
                       rot_prev, trans_prev, semi_axes, dt, s_damp, friction):
     """Pass 3: DFTL velocities, contact friction without depenetration kick, then ``x = p``."""
@@ -207,7 +207,7 @@ def update_velocities(x, v, p, correction, contact, strand_offset, strand_count,
             x[i, 0], x[i, 1], x[i, 2] = p[i, 0], p[i, 1], p[i, 2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def reset_bad_strands(x, v, strand_offset, strand_count, rest_local, rot, trans, max_speed,
                       bad):
     """Fault guard: reset strands with a non-finite or absurdly fast particle.

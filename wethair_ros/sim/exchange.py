@@ -53,7 +53,7 @@ def exchange_time(state, dt, rate):
     return owed
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _touching(x, radius, contact, i, j):
     """Particles ``i, j`` closer than ``contact (r_i + r_j)``."""
     dx = x[i, 0] - x[j, 0]
@@ -63,7 +63,7 @@ def _touching(x, radius, contact, i, j):
     return dx * dx + dy * dy + dz * dz < limit * limit
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def exchange_from_pairs(entries, first, second, found, x, radius, contact, saturation,
                         water_capacity, n, k_rate, counts, water_in):
     """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over the touching pairs of a ``ContactList``.
@@ -102,7 +102,7 @@ def exchange_from_pairs(entries, first, second, found, x, radius, contact, satur
     return pairs
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _apply_water(saturation, water_capacity, water_in, n):
     for i in range(n):
         if water_capacity[i] > 0.0:

@@ -92,7 +92,7 @@ def next_power_of_two(n):
     return 1 << max(0, int(n) - 1).bit_length()
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def cell_coord(v, inv_size):
     """Integer cell coordinate of the scalar coordinate ``v``.
 
@@ -107,19 +107,19 @@ def cell_coord(v, inv_size):
     return np.int64(CELL_LIMIT)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def grid_cell(x, y, z, inv_cell, inv_slab):
     """Cell ``(cx, cy, cz)`` of a point: column in x, y, slab in z."""
     return cell_coord(x, inv_cell), cell_coord(y, inv_cell), cell_coord(z, inv_slab)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def hash_cell(cx, cy, cz, mask):
     """Bucket of cell ``(cx, cy, cz)``; int64 products wrap, the mask keeps the low bits."""
     return (cx * PRIME_X + cy * PRIME_Y + cz) & mask
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _add_run(b0, length, cell_start, mask, lo, hi, m):
     """Append the entries of buckets ``b0 .. b0 + length - 1`` (mod T) as runs.
 
@@ -144,7 +144,7 @@ def _add_run(b0, length, cell_start, mask, lo, hi, m):
     return m + (hi[m] > 0)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _merge_runs(lo, hi, m):
     """Make runs disjoint, so that no bucket is visited twice; return their number.
 
@@ -178,7 +178,7 @@ def _merge_runs(lo, hi, m):
     return out
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
     """Entry runs ``[lo[t], hi[t])`` holding every particle of a box of cells; return how many.
 
@@ -195,7 +195,7 @@ def box_runs(x0, x1, y0, y1, z0, z1, cell_start, mask, lo, hi):
     return _merge_runs(lo, hi, m)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
     """Runs holding every particle within ``cell_size`` of any point of cell ``(cx, cy, cz)``.
 
@@ -206,7 +206,7 @@ def cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
                     lo, hi)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
     """Runs holding every particle within ``radius`` (<= cell size) of the point.
 
@@ -219,7 +219,7 @@ def point_runs(x, y, z, radius, inv_cell, inv_slab, cell_start, mask, lo, hi):
                     cell_start, mask, lo, hi)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, mask, lo, hi,
                      runs, last):
     """``cell_runs`` for sorted particle ``k``; returns ``(runs, cell)``.
@@ -238,7 +238,7 @@ def sorted_cell_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, m
 FORWARD_COLUMNS = ((1, -1), (1, 0), (1, 1), (0, 1))
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def forward_cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
     """Runs of the half shell of cell ``(cx, cy, cz)``: each neighbour pair from one side only.
 
@@ -260,7 +260,7 @@ def forward_cell_runs(cx, cy, cz, slabs, cell_start, mask, lo, hi):
     return m
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def sorted_forward_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start, mask, lo, hi,
                         runs, last):
     """``forward_cell_runs`` of sorted particle ``k``, kept along a cell (``sorted_cell_runs``)."""
@@ -270,7 +270,7 @@ def sorted_forward_runs(k, k0, sx, sy, sz, inv_cell, inv_slab, slabs, cell_start
     return runs, cell
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def pair_run_start(lo_t, hi_t, k, runs):
     """First sorted index of run ``[lo_t, hi_t)`` to pair with ``k`` (``forward_cell_runs``).
 
@@ -282,13 +282,13 @@ def pair_run_start(lo_t, hi_t, k, runs):
     return lo_t
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def chunk_range(c, n, chunks):
     """Sorted indices ``[k0, k1)`` of chunk ``c`` of ``chunks``."""
     return c * n // chunks, (c + 1) * n // chunks
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def sum_slices(n, entries, acc, out, add):
     """``out[entries[k]] = add[k] + sum_c acc[c, k]``: per-slice sums back in id order."""
     for k in prange(n):
@@ -298,7 +298,7 @@ def sum_slices(n, entries, acc, out, add):
         out[entries[k]] = total
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _build(x, n, inv_cell, inv_slab, mask, cell_start, entries, bucket, sx, sy, sz):
     cell_start[:] = 0
     for i in range(n):
@@ -322,14 +322,14 @@ def _build(x, n, inv_cell, inv_slab, mask, cell_start, entries, bucket, sx, sy, 
         sz[k] = x[i, 2]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def gather_sorted(entries, n, values, out):
     """``out[k] = values[entries[k]]``: a per-particle field in the grid's sorted order."""
     for k in range(n):
         out[k] = values[entries[k]]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _neighbour_counts(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask,
                       radius, lo_runs, hi_runs, start, others):
     """Per particle, count the others within ``radius`` (<= cell size) into ``start[i]``.
@@ -431,7 +431,7 @@ class SpatialHash:
         return pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, mask, lo_runs,
                 hi_runs, s_strand, s_radius, factor, skin, first, second, found):
     """Every pair of particles of different strands closer than ``factor * R_ij + skin``, once.
@@ -476,7 +476,7 @@ def close_pairs(n, cell_start, entries, sx, sy, sz, inv_cell, inv_slab, slabs, m
         found[c] = m if m <= per else -m
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _to_head_frame(sx, sy, sz, n, rot, trans, local):
     """``local[k] = rot^T (s[k] - trans)``: sorted positions in the head frame."""
     for k in prange(n):
@@ -485,14 +485,14 @@ def _to_head_frame(sx, sy, sz, n, rot, trans, local):
                            + (sz[k] - trans[2]) * rot[2, a])
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def carried_with_head(local, k, rot, trans, a):
     """Coordinate ``a`` of head-frame point ``local[k]`` with the head at ``rot, trans``."""
     return (trans[a] + rot[a, 0] * local[k, 0] + rot[a, 1] * local[k, 1]
             + rot[a, 2] * local[k, 2])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _head_frame_drift2(x, entries, n, local, rot, trans, chunk_drift2):
     """Per chunk, the largest squared move of ``x[entries[k]]`` from its listed place.
 

@@ -82,7 +82,7 @@ class RenderOutput:
         return self.guide.shape[0]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def nearest_roots(roots, k, out_index, out_dist):
     """For every root, the indices and distances of its ``k`` nearest other roots, nearest first.
 
@@ -260,7 +260,7 @@ class RenderStrands:
         return out
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, pull_gain,
                   quadric, centre, limit, out_flat, out_sat, j):
     """Point ``j`` of a render strand, from the guides' particles ``a0, a1, a2``, in float32.
@@ -295,7 +295,7 @@ def _render_point(xs, ys, zs, saturation, a0, a1, a2, w0, w1, w2, ox, oy, oz, pu
     out_sat[j] = s
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def _quadric_entry(rot, axes, a, b):
     """Entry ``(a, b)`` of ``Q = R diag(1 / axes^2) R^T``, doubled off the diagonal, float32."""
     entry = 0.0
@@ -304,7 +304,7 @@ def _quadric_entry(rot, axes, a, b):
     return np.float32(entry if a == b else 2.0 * entry)
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
 def build_render_strands(x, saturation, strand_offset, strand_count, guides, weights, offset,
                          jitter, out_offset, out_count, along, taper, rot, trans, axes,
                          collide, gather, guides_t, out_pos, out_sat):

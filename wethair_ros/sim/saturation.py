@@ -81,7 +81,7 @@ class WetnessRates(NamedTuple):
 
 
 # --- exact local solution: absorption toward the target and evaporation -----------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _absorb_and_dry(s0, target, absorb, dry, h, decay, relax):
     """Exact ``S(h)`` of ``dS/dt = absorb (T - S) [S < T] - dry S``; returns (S, evaporated).
 
@@ -136,7 +136,7 @@ def _absorb_and_dry_reference(s0, target, absorb, dry, h):
     return s_new, evaporated
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _absorb_and_dry_strand(sat, water_capacity, target, first, end, absorb, dry, h):
     """Exact local step on particles first..end-1; returns (absorbed, evaporated) in kg."""
     absorbed = 0.0
@@ -152,7 +152,7 @@ def _absorb_and_dry_strand(sat, water_capacity, target, first, end, absorb, dry,
 
 
 # --- transport along a strand -----------------------------------------------------------------
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _downward_slope(x, i):
     """Drop of segment (i, i+1) per unit length: > 0 when i+1 is lower (gravity along -z)."""
     dx = x[i + 1, 0] - x[i, 0]
@@ -162,7 +162,7 @@ def _downward_slope(x, i):
     return dz / length if length > 0.0 else 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow):
     """Water flux (kg/s) from particle ``i`` to ``i+1``: diffusion plus downhill flow."""
     j = i + 1
@@ -174,7 +174,7 @@ def _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow):
     return q
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first, tip, h,
                      diffusion, gravity_flow):
     """One explicit step of the segment fluxes of a strand (conservative: -q at i, +q at i+1)."""
@@ -185,7 +185,7 @@ def _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, fir
         sat[i + 1] += flux[i] / water_capacity[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _clamp_strand(sat, water_capacity, first, end):
     """Round-off guard: S into [0, 1]; returns the water (dripped above 1, absorbed below 0)."""
     dripped = 0.0
@@ -200,7 +200,7 @@ def _clamp_strand(sat, water_capacity, first, end):
     return dripped, absorbed
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand_offset,
                        strand_count, mass_dry, mass, stiffness_scale, damping_scale, target,
                        slope, flux, sat_start, drip_pending, strand_water, strand_drops,

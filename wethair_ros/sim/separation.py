@@ -36,7 +36,7 @@ X, Y, Z, RADIUS, W = range(5)
 DX, DY, DZ, COUNT, DEEP = range(5)
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _pack_rows(sx, sy, sz, s_radius, s_w, n, rows, listed):
     """Fill ``rows`` (N, 8) from the sorted coordinates; ``listed`` (N, 3) keeps a copy."""
     for k in range(n):
@@ -50,7 +50,7 @@ def _pack_rows(sx, sy, sz, s_radius, s_w, n, rows, listed):
         listed[k, 2] = sz[k]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def separation_from_pairs(rows, entries, first, second, found, n, sums):
     """One Jacobi iteration of the minimum distance over a contact list (see ``ContactList``).
 
@@ -104,7 +104,7 @@ def separation_from_pairs(rows, entries, first, second, found, n, sums):
                 acc[j, DEEP] += deep
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
     """``p += delta / count`` on ``rows`` if any overlap is deeper than ``SLOP * R``.
 
@@ -149,7 +149,7 @@ def _apply_mean(rows, sums, n, listed, deep_chunk, chunk_drift2):
     return moved
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums, move):
     """The liquid bridges' drag over a contact list: wet touching strands move together.
 
@@ -206,7 +206,7 @@ def bridge_drag(rows, start, wet, first, second, found, n, skin, rate, sums, mov
                     move[k, a] = pull / (1.0 + 2.0 * total)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _add_move(rows, move, n):
     """``rows[:, X:Z + 1] += move``: the bridges' drag after the minimum distance."""
     for k in prange(n):
@@ -215,7 +215,7 @@ def _add_move(rows, move, n):
         rows[k, Z] += move[k, 2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _gather_start(entries, n, x, pull, saturation, start, wet):
     """Sorted copies of ``x + pull`` (``bridge_drag``'s ``start``) and of ``sqrt(S)``."""
     for k in prange(n):
@@ -226,7 +226,7 @@ def _gather_start(entries, n, x, pull, saturation, start, wet):
         wet[k] = math.sqrt(max(saturation[i], 0.0))
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed):
     """Rows from ``p`` in an earlier list's sorted order, for reusing that list.
 
@@ -242,7 +242,7 @@ def _repack_rows(p, entries, n, s_radius, s_w, local, rot, trans, rows, listed):
         rows[k, W] = s_w[k]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def _scatter_rows(rows, entries, n, p):
     """``p[entries[k]] = rows[k, X:Z + 1]``: the sorted coordinates back into ``p`` (N, 3)."""
     for k in range(n):

@@ -25,7 +25,7 @@ memory is held for the largest such box so far, at most ``MAX_CELLS`` values, bo
 far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
-Race-free and deterministic: the splat sorts particles by cell (counting sort, x column first) and
+Race-free and deterministic: the splat sorts particles by (x, y) pencil (counting sort) and
 adds them in three phases of columns 3 apart, whose 3-column stencils never overlap; the
 gather and the own-strand terms are per particle. Threads do not change a bit of the result.
 
@@ -65,7 +65,7 @@ MAX_CELLS = 1 << 22          # the occupied box holds at most this many values (
 MARGIN_CELLS = 2
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside):
     """Head-frame stencil of every particle: lowest cell ``base`` and 3 x 3 weights.
 
@@ -104,7 +104,7 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                 padded[i, a, 5] = weights[i, a, 2]
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def occupied_box(x, n, rot, trans, origin, inv_cell, dims, chunk_lo, chunk_hi, first, size):
     """The cells of the lattice that the first ``n`` particles can touch: ``first``, ``size``.
 
@@ -143,32 +143,35 @@ def occupied_box(x, n, rot, trans, origin, inv_cell, dims, chunk_lo, chunk_hi, f
         size[a] = min(dims[a], hi + 4) - first[a]
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
 def sort_cells(n, base, inside, dims, start, fill, order):
-    """Counting sort of the inside particles by stencil cell, x slowest, z fastest.
+    """Counting sort of the inside particles by stencil pencil (x, y), x slowest.
 
-    The particles of cell ``c = (bx ny + by) nz + bz`` are ``order[start[c]:start[c + 1]]``;
-    those of x column ``bx`` one run from ``start[bx ny nz]``. In this order, consecutive
-    particles splat into and gather from the same cells (cache-friendly). ``start`` (at least
-    cells + 1) and ``fill`` (at least cells) are scratch.
+    The particles of pencil ``c = bx ny + by`` (the cells along z) are
+    ``order[start[c]:start[c + 1]]``; those of x column ``bx`` one run from ``start[bx ny]``.
+    In this order, consecutive particles splat into and gather from the same cells
+    (cache-friendly; a pencil's cells are contiguous). Sorting by pencil rather than by cell
+    costs O(n + nx ny) instead of O(n + nx ny nz): the zeroing and the running sum over every
+    cell took most of the sort (0.5 ms at 1,000 x 32). ``start`` (at least pencils + 1) and
+    ``fill`` (at least pencils) are scratch.
     """
-    ny, nz = dims[1], dims[2]
-    cells = dims[0] * ny * nz
-    start[:cells + 1] = 0
+    ny = dims[1]
+    pencils = dims[0] * ny
+    start[:pencils + 1] = 0
     for i in range(n):
         if inside[i]:
-            start[(base[i, 0] * ny + base[i, 1]) * nz + base[i, 2] + 1] += 1
-    for c in range(cells):
+            start[base[i, 0] * ny + base[i, 1] + 1] += 1
+    for c in range(pencils):
         start[c + 1] += start[c]
-    fill[:cells] = start[:cells]
+    fill[:pencils] = start[:pencils]
     for i in range(n):
         if inside[i]:
-            c = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
+            c = base[i, 0] * ny + base[i, 1]
             order[fill[c]] = i
             fill[c] += 1
 
 
-@njit(cache=True, parallel=True, fastmath=FASTMATH)
+@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
 def splat(values, base, weights, start, order, dims, field):
     """Each particle's row of ``values`` (N, 1 or 2) into ``field`` (nx * ny * nz * C, flat).
 
@@ -186,7 +189,7 @@ def splat(values, base, weights, start, order, dims, field):
     for phase in range(3):
         for g in prange((nx - phase + 2) // 3):
             c = phase + 3 * g
-            for k in range(start[c * per_x], start[(c + 1) * per_x]):
+            for k in range(start[c * ny], start[(c + 1) * ny]):
                 i = order[k]
                 w = weights[i]
                 v = values[i, 0]
@@ -208,7 +211,7 @@ def splat(values, base, weights, start, order, dims, field):
                             field[row + 1 + 2 * channels] += wab * u2
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def spline_slopes(weights, i, a):
     """Slopes (per unit cell) of particle ``i``'s weights on axis ``a``.
 
@@ -219,7 +222,7 @@ def spline_slopes(weights, i, a):
     return f - 0.5, -2.0 * f, 0.5 + f
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def axis_overlap(base, weights, padded, i, j, a):
     """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)``, and the same with ``w(x_i)``'s slopes.
 
@@ -236,7 +239,7 @@ def axis_overlap(base, weights, padded, i, j, a):
             d0 * p0 + d1 * p1 + d2 * p2)
 
 
-@njit(cache=True, inline='always')
+@njit(cache=True, nogil=True, inline='always')
 def stencil_overlap(base, weights, padded, i, j):
     """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product over the three axes."""
     return (axis_overlap(base, weights, padded, i, j, 0)[0]
@@ -244,7 +247,7 @@ def stencil_overlap(base, weights, padded, i, j):
             * axis_overlap(base, weights, padded, i, j, 2)[0])
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, nogil=True, parallel=True)
 def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, field, dims,
            scale, h, own_window, grid_window, density, density_other):
     """Per particle: the gathered field less its own strand's share, plus eq. 3 of the strand.
@@ -252,6 +255,8 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
     One strand per iteration, so the pairs of a strand (each evaluated once, added to both)
     stay in memory that iteration owns: ``density`` collects the strand's eq. 3 and
     ``density_other`` its share of the field before the last loop turns them into the fields.
+    Pairs whose stencils do not meet (bases over 2 cells apart on an axis) are skipped: most of
+    the window's far end on a straight strand (the gather took 0.87x the time).
     """
     inv_h2 = 1.0 / (h * h)
     ny, nz = dims[1], dims[2]
@@ -264,6 +269,9 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
         for i in range(first, end):
             own = mass[i] * stencil_overlap(base, weights, padded, i, i)
             for j in range(np.uint64(i + 1), np.uint64(min(end, i + grid_window + 1))):
+                if (abs(base[j, 0] - base[i, 0]) > 2 or abs(base[j, 1] - base[i, 1]) > 2
+                        or abs(base[j, 2] - base[i, 2]) > 2):
+                    continue                         # the stencils do not meet
                 k = stencil_overlap(base, weights, padded, i, j)
                 own += mass[j] * k
                 density_other[j] += mass[i] * k
@@ -357,14 +365,16 @@ class VolumeGrid:
         self.fill = np.zeros(0, dtype=np.int64)
         self._set_box(np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
 
-    def _reserve(self, cells):
-        """Room for a box of ``cells`` cells; grows (allocates) only past the largest so far."""
-        if cells <= self.fill.size:
-            return
-        room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
-        self._buffer = np.zeros(room * self.channels)
-        self.start = np.zeros(room + 1, dtype=np.int64)
-        self.fill = np.zeros(room, dtype=np.int64)
+    def _reserve(self, dims):
+        """Room for a box of ``dims`` cells; grows (allocates) only past the largest so far."""
+        cells, pencils = int(np.prod(dims)), int(dims[0] * dims[1])
+        if cells * self.channels > self._buffer.size:
+            room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
+            self._buffer = np.zeros(room * self.channels)
+        if pencils > self.fill.size:
+            room = pencils + pencils // 4
+            self.start = np.zeros(room + 1, dtype=np.int64)
+            self.fill = np.zeros(room, dtype=np.int64)
 
     def _clip_box(self):
         """Shrink the occupied box about its centre to ``MAX_CELLS`` values (rare).
@@ -409,8 +419,7 @@ class VolumeGrid:
         cells = int(np.prod(self.box_dims))
         if cells * self.channels > MAX_CELLS:
             self._clip_box()
-            cells = int(np.prod(self.box_dims))
-        self._reserve(cells)
+        self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
         locate(x, n, self.rot, self.trans, self.box_origin, self.inv_cell, self.box_dims,
                self.base, self.weights, self.padded, self.inside)
