@@ -201,10 +201,10 @@ def _clamp_strand(sat, water_capacity, first, end):
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand_offset,
+def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, profile, strand_offset,
                        strand_count, mass_dry, mass, stiffness_scale, damping_scale, target,
                        slope, flux, sat_start, drip_pending, strand_water, strand_drops,
-                       target_wetness, h, n_sub, tip_exponent, absorb, dry,
+                       target_wetness, h, n_sub, absorb, dry,
                        diffusion, gravity_flow, capacity, mass_gain, stiffness_gain,
                        damping_gain, drop_mass):
     for s in prange(strand_offset.shape[0]):
@@ -213,7 +213,7 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, arc, strand
         tip = end - 1
         evaporated = 0.0
         for i in range(first, end):
-            target[i] = target_wetness * arc[i] ** tip_exponent          # fig. 1b profile
+            target[i] = target_wetness * profile[i]          # fig. 1b: arc ** tip_exponent
         for i in range(first, tip):
             slope[i] = _downward_slope(x, i) if gravity_flow > 0.0 else 0.0
         dripped, absorbed = _clamp_strand(sat, water_capacity, first, end)
@@ -298,6 +298,8 @@ class SaturationPass:
         s = state.n_strands
         self._flux = np.zeros(n)
         self._target = np.zeros(n)
+        self._profile = np.zeros(n)                 # arc ** tip_exponent, of the exponent below
+        self._profile_exponent = None
         self._slope = np.zeros(n)
         self._sat_start = np.zeros(n)
         self._drip_pending = state.drip_pending      # kg dripped per tip, not yet a whole drop
@@ -321,6 +323,16 @@ class SaturationPass:
             ratio = np.where(self.water_capacity > 0.0, total / self.water_capacity, 0.0)
         return float(ratio.max()) if ratio.size else 0.0
 
+    def _profile_of(self, state, tip_exponent):
+        """``arc ** tip_exponent`` (fig. 1b), recomputed only when the exponent changes.
+
+        A power per particle every step was a third of this pass (0.4 of 1.2 ms at 1,000 x 32).
+        """
+        if self._profile_exponent != tip_exponent:
+            np.power(state.arc, tip_exponent, out=self._profile)
+            self._profile_exponent = tip_exponent
+        return self._profile
+
     def stored_water(self, state):
         """Water held by all particles now (kg)."""
         return float(np.dot(state.saturation, self.water_capacity))
@@ -340,10 +352,11 @@ class SaturationPass:
         self.substeps = n_sub
         _saturation_kernel(
             state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
-            state.arc, state.strand_offset, state.strand_count, state.mass_dry, state.mass,
+            self._profile_of(state, rates.tip_exponent), state.strand_offset,
+            state.strand_count, state.mass_dry, state.mass,
             self.stiffness_scale, self.damping_scale, self._target, self._slope, self._flux,
             self._sat_start, self._drip_pending, self._strand_water, self._strand_drops,
-            float(target_wetness), dt / n_sub, n_sub, rates.tip_exponent, rates.absorption_rate,
+            float(target_wetness), dt / n_sub, n_sub, rates.absorption_rate,
             rates.drying_rate, rates.diffusion_along, rates.gravity_flow, rates.capacity,
             rates.mass_gain, rates.stiffness_gain, rates.damping_gain, self.drop_mass)
         self._totals += np.sum(self._strand_water, axis=0, out=self._step_water)
