@@ -47,6 +47,8 @@ def test_quick_json_has_every_scene_measure(quick_report):
         assert s['output_particles'] >= s['guides']
         assert positive(s['step_ms_median'])
         assert s['step_ms_p10'] <= s['step_ms_median'] <= s['step_ms_p90']
+        # Two strands 6 mm apart have neighbours at eq. 3's support; a scalp many more.
+        assert s['eq3_neighbours_per_particle'] > (1.0 if s['strands'] == 2 else 10.0)
         # Every stage of the simulator, named as it names them, each a positive time.
         assert set(s['stages_ms']) == set(HairSimulator(bench.scalp(3, 4)).stage_ms)
         assert all(positive(ms) for ms in s['stages_ms'].values())
@@ -129,6 +131,18 @@ def test_targets_pass_and_fail_on_the_issue_limits():
         'node first message, warm cache, s <= 5': False,      # measured nothing: fails
     }
     assert bench.check_targets({'scenes': []}) == []
+
+
+def test_scaling_table_explains_the_pair_work():
+    small = {'name': 'a', 'guides': 1000, 'eq3_neighbours_per_particle': 100.0}
+    big = {'name': 'b', 'guides': 4000, 'eq3_neighbours_per_particle': 175.0}
+    work = bench.work_ratios(big, small)
+    assert work == pytest.approx({'particles': 4.0, 'neighbours': 1.75, 'pair_terms': 7.0})
+    report = {'command': 'c', 'quick': False, 'load_start': '0', 'load_end': '0',
+              'machine': {'summary': 'm', 'cpu': 'cpu', 'cores': 2, 'numba_threads': 2},
+              'wall_s': 1.0, 'scenes': [], 'scaling': {'b / a': 6.9},
+              'scaling_work': {'b / a': work}}
+    assert '| b / a | 6.90 | 4.00 | 1.75 | 7.00 |' in bench.markdown(report)
 
 
 def test_command_line_picks_scenes():

@@ -33,8 +33,10 @@ def test_same_pairs_as_brute_force(slabs, per_point):
         grid.build(x)
         np.testing.assert_array_equal(grid.query_pairs(0.01, per_point),
                                       neighbours_reference(x, 0.01))
-        np.testing.assert_array_equal(grid.query_pairs(0.004, per_point),
-                                      neighbours_reference(x, 0.004))
+        exact = neighbours_reference(x, 0.004)
+        np.testing.assert_array_equal(grid.query_pairs(0.004, per_point), exact)
+        np.testing.assert_array_equal(grid.neighbour_counts(0.004, per_point),
+                                      np.bincount(exact.ravel(), minlength=len(x)))
 
 
 class _Strands:

@@ -408,20 +408,33 @@ class SpatialHash:
                self.bucket, self.sx, self.sy, self.sz)
         self.n = n
 
+    def _count_args(self, radius, per_point):
+        if radius > self.cell_size:
+            raise ValueError('radius must not exceed the cell size')
+        return (self.n, self.cell_start, self.entries, self.sx, self.sy, self.sz,
+                self.inv_cell, self.inv_slab, 0 if per_point else self.slabs, self.mask,
+                float(radius), self.lo, self.hi)
+
+    def neighbour_counts(self, radius, per_point=False):
+        """Per built particle, the others within ``radius`` (<= cell size): (n,) int64.
+
+        The work of a pair sum at that support is ``sum(counts) / 2`` pair terms. Allocates:
+        for tests and tools, not for the step.
+        """
+        counts = np.zeros(self.n, dtype=np.int64)
+        _neighbour_counts(*self._count_args(radius, per_point), counts,
+                          np.zeros(0, dtype=np.int64))
+        return counts
+
     def query_pairs(self, radius, per_point=False):
         """All pairs ``(i, j)``, ``i < j``, with ``|x_i - x_j| <= radius`` (<= cell size).
 
         A sorted (M, 2) array, found with ``cell_runs`` (or ``point_runs``). Allocates: for
         tests and tools, not for the step.
         """
-        if radius > self.cell_size:
-            raise ValueError('radius must not exceed the cell size')
         n = self.n
-        args = (n, self.cell_start, self.entries, self.sx, self.sy, self.sz, self.inv_cell,
-                self.inv_slab, 0 if per_point else self.slabs, self.mask, float(radius),
-                self.lo, self.hi)
-        counts = np.zeros(n, dtype=np.int64)
-        _neighbour_counts(*args, counts, np.zeros(0, dtype=np.int64))
+        args = self._count_args(radius, per_point)
+        counts = self.neighbour_counts(radius, per_point)
         start = np.concatenate(([0], np.cumsum(counts)))
         others = np.full(max(start[-1], 1), -1, dtype=np.int64)
         _neighbour_counts(*args, start, others)

@@ -58,6 +58,7 @@ from ..interface import diagnostic_values
 from .processes import child_env, cpu_seconds, stop_process
 from ..sim.adaptive import max_turn_angle
 from ..motion import circle, shake
+from ..sim.neighbours import SpatialHash
 from ..sim.simulator import HairSimulator
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
@@ -316,6 +317,11 @@ def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
         'step_ms_median': med, 'step_ms_p10': p10, 'step_ms_p90': p90,
         'stages_ms': st_med, 'stages_ms_p10': st_lo, 'stages_ms_p90': st_hi,
     }
+    # The work of an exact pair sum at eq. 3's support (what the pairs path evaluates).
+    grid = SpatialHash(st.n, sim.density_pass.h)
+    grid.build(st.x, st.n)
+    record['eq3_neighbours_per_particle'] = float(
+        grid.neighbour_counts(sim.density_pass.h).mean())
     if sim.render is not None:
         out = sim.render_output
         record['render_strands'] = int(out.n_strands)
@@ -331,6 +337,14 @@ def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
     if with_baselines:
         record.update(run_baselines(name, start, st_med, med, motion, settings))
     return record
+
+
+def work_ratios(big, small):
+    """Ratios of the particles, of the eq. 3 neighbours per particle, and of their product."""
+    particles = big['guides'] / small['guides']
+    neighbours = big['eq3_neighbours_per_particle'] / small['eq3_neighbours_per_particle']
+    return {'particles': particles, 'neighbours': neighbours,
+            'pair_terms': particles * neighbours}
 
 
 def run_baselines(scene, start, real_stages, real_step, motion, settings):
@@ -869,8 +883,18 @@ def markdown(report):
                 f"{d['naive_numba']['max_position_difference_m']:.0e} |")
     if report.get('scaling'):
         lines += _section(report, 'Scaling')
-        lines += ['| ratio of median steps | value |', '|---|---|']
-        lines += [f'| {k} | {v:.2f} |' for k, v in report['scaling'].items()]
+        lines += ['An exact pair sum costs particles x neighbours: the last columns are the '
+                  'ratios of the particles and of the mean eq. 3 neighbours per particle (other '
+                  'particles within h, at the end of the timed steps) of the two scenes, and '
+                  'their product, the ratio of the pair terms.', '',
+                  '| ratio of median steps | value | particles | eq. 3 neighbours per particle '
+                  '| pair terms |', '|---' * 5 + '|']
+        work = report.get('scaling_work', {})
+        for k, v in report['scaling'].items():
+            w = work.get(k)
+            extra = (f" {w['particles']:.2f} | {w['neighbours']:.2f} | {w['pair_terms']:.2f} |"
+                     if w else ' - | - | - |')
+            lines.append(f'| {k} | {v:.2f} |' + extra)
     av = report.get('adaptive_vs_uniform')
     if av:
         lines += _section(report, 'Adaptive against uniform fine sampling',
@@ -1062,6 +1086,8 @@ def run(args, command='python -m wethair_ros.tools.bench'):
             report['scaling'] = {f'{a} / {b}': by_name[a]['step_ms_median']
                                  / by_name[b]['step_ms_median']
                                  for a, b in SCALING if a in by_name and b in by_name}
+            report['scaling_work'] = {f'{a} / {b}': work_ratios(by_name[a], by_name[b])
+                                      for a, b in SCALING if a in by_name and b in by_name}
             if not args.no_adaptive:
                 report['adaptive_vs_uniform'] = adaptive_vs_uniform(settings)
         if not args.no_node:
