@@ -67,7 +67,7 @@ NEIGHBOUR_STAGES = ('cohesion', 'neighbours', 'density')
 MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
 
 # Every scene soaked (wetness 1) with the head moving, stepped at 60 Hz in one DFTL substep:
-# substeps of 1/60 s, as the shipped config's (30 Hz x 2), on which the physics tests hold too.
+# substeps of 1/60 s, as the shipped config's (60 Hz x 1), on which the physics tests hold too.
 SUBSTEPS = 1
 # The scenes name their path: the pair sums with the minimum distance unless they say so
 # (the baselines are of that path); the node runs the default path.
