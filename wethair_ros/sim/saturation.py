@@ -326,7 +326,8 @@ class SaturationPass:
     def _profile_of(self, state, tip_exponent):
         """``arc ** tip_exponent`` (fig. 1b), recomputed only when the exponent changes.
 
-        A power per particle every step was a third of this pass (0.4 of 1.2 ms at 1,000 x 32).
+        A power per particle every step was a quarter of this pass (0.81 against 0.59 ms without
+        it at 1,000 x 32).
         """
         if self._profile_exponent != tip_exponent:
             np.power(state.arc, tip_exponent, out=self._profile)
