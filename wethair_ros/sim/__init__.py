@@ -8,7 +8,8 @@ strands), ``saturation`` (water along strands, absorption, drips, drying), ``ada
 
 Every kernel is compiled ``nogil``: a step runs on a thread of its own in the node, and its
 executor thread (poses at 100 Hz, diagnostics) takes the GIL while a kernel runs instead of
-waiting for the kernel to return, or making the step wait for it after.
+waiting for the kernel to return, or making the step wait for it after (on two shared cores
+no change of the node's rate could be measured either way).
 """
 
 import os

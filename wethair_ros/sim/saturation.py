@@ -323,8 +323,8 @@ class SaturationPass:
             ratio = np.where(self.water_capacity > 0.0, total / self.water_capacity, 0.0)
         return float(ratio.max()) if ratio.size else 0.0
 
-    def _profile_of(self, state, tip_exponent):
-        """``arc ** tip_exponent`` (fig. 1b), recomputed only when the exponent changes.
+    def target_profile(self, state, tip_exponent):
+        """``arc ** tip_exponent`` (fig. 1b, the target per unit wetness), cached per exponent.
 
         A power per particle every step was a quarter of this pass (0.81 against 0.59 ms without
         it at 1,000 x 32).
@@ -353,7 +353,7 @@ class SaturationPass:
         self.substeps = n_sub
         _saturation_kernel(
             state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
-            self._profile_of(state, rates.tip_exponent), state.strand_offset,
+            self.target_profile(state, rates.tip_exponent), state.strand_offset,
             state.strand_count, state.mass_dry, state.mass,
             self.stiffness_scale, self.damping_scale, self._target, self._slope, self._flux,
             self._sat_start, self._drip_pending, self._strand_water, self._strand_drops,

@@ -80,7 +80,8 @@ class HairSimulator:
         self.state.wetness_target = c.wetness.initial
         self.water = SaturationPass(self.state)
         st = self.state
-        st.saturation[:] = self.wetness_target * st.arc ** c.wetness.tip_exponent
+        st.saturation[:] = self.wetness_target * self.water.target_profile(
+            st, c.wetness.tip_exponent)
         self.density_pass = self.cohesion = None   # made by _apply_params (interactions)
         self.separation = StrandSeparation(st)
         self.exchange = WaterExchange(st)
@@ -351,7 +352,8 @@ class HairSimulator:
         bad_water[st.strand[~self._finite]] = True
         self._bad |= bad_water
         wet = bad_water[st.strand]
-        st.saturation[wet] = self.wetness_target * st.arc[wet] ** c.wetness.tip_exponent
+        profile = self.water.target_profile(st, c.wetness.tip_exponent)
+        st.saturation[wet] = self.wetness_target * profile[wet]
         st.mass[wet] = st.mass_dry[wet] * (1.0 + c.wetness.mass_gain * st.saturation[wet])
         st.update_inverse_mass()
 
