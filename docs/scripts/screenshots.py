@@ -104,9 +104,14 @@ def record(path, scene, frames, max_strands, max_render_strands=None):
 
 
 def screenshot_env():
-    """The environment of the screenshot tool: this Python's ``bin`` first on ``PATH``."""
-    return {**os.environ, 'PATH': os.path.dirname(sys.executable) + os.pathsep
-            + os.environ.get('PATH', '')}
+    """The environment of the screenshot tool: this Python's ``bin`` first on ``PATH``.
+
+    ``RUST_LOG=error`` (unless set): the viewer shows each of its warnings as a toast over the
+    3D view, and a headless one warns of its container and software rasterizer, which is this
+    machine, not the hair.
+    """
+    return {**os.environ, 'RUST_LOG': os.environ.get('RUST_LOG', 'error'),
+            'PATH': os.path.dirname(sys.executable) + os.pathsep + os.environ.get('PATH', '')}
 
 
 def screenshot(rrd, png, size, tool=SCREENSHOT):
