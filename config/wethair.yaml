@@ -32,7 +32,7 @@
     # guide strands on the scalp cap (file: at most this many) range 1 .. 100000 (read-only)
     groom.strands: 1000
     # guide particles per strand (root included; file grooms: with segment_length 0) range 3 .. 256 (read-only)
-    groom.particles_per_strand: 16
+    groom.particles_per_strand: 12
     # strand length [m] range 0.005 .. 5 (read-only)
     groom.length: 0.25
     # roots cover the cap up to this polar angle from the crown [deg] range 1 .. 180 (read-only)

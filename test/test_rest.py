@@ -42,8 +42,8 @@ PATHS = {'pairs': {'interactions': 'pairs'},
 
 def settle(config, rate_hz, substeps, interactions='pairs'):
     """The config soaked on a still head for ``SECONDS``; returns the simulator and speeds."""
-    # The volume with the minimum distance on the 200 x 32 scalp its drag was tuned on: on the
-    # default 1,000 x 16 it left 3.5 % of the particles moving (p99 7.3 mm/s) at 30 Hz x 2.
+    # The volume with the minimum distance on the 200 x 32 scalp its drag was tuned on: on
+    # 1,000 x 16 it left 3.5 % of the particles moving (p99 7.3 mm/s) at 30 Hz x 2.
     tuned = TUNED_SCALP if (config, interactions) == ('wethair', 'volume') else {}
     sim = HairSimulator({**shipped(config), 'wetness.initial': 1.0, 'substeps': substeps,
                          **PATHS[interactions], **tuned})

@@ -103,7 +103,7 @@ SIM_PARAMETERS = (
       'particles_per_strand each', (0.0, 0.5), read_only=True, unit='m'),
     P('groom.strands', 1000, 'guide strands on the scalp cap (file: at most this many)',
       (1, 100000), read_only=True),
-    P('groom.particles_per_strand', 16, 'guide particles per strand (root included; file grooms: '
+    P('groom.particles_per_strand', 12, 'guide particles per strand (root included; file grooms: '
       'with segment_length 0)', (3, 256), read_only=True),
     P('groom.length', 0.25, 'strand length', (0.005, 5.0), read_only=True, unit='m'),
     P('groom.cap_angle_deg', 110.0, 'roots cover the cap up to this polar angle from the crown',

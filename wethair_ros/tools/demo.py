@@ -1,6 +1,6 @@
 """``make demo``: the node and the pose player as two processes, for a fixed time.
 
-Runs ``wethair_node`` (the default scene: 1,000 strands x 16 particles at 60 Hz) and
+Runs ``wethair_node`` (the default scene: 1,000 strands x 12 particles at 60 Hz) and
 ``wethair_pose_player`` (a head shake, and a wetness cycle dry -> wet -> drying) for
 ``--seconds`` (20 by default), writes the Rerun recording ``wethair.rrd``, stops both with
 SIGINT, prints a summary, the node's share of the cores and how to open the recording. Exits
