@@ -88,3 +88,35 @@ def exchange_across_strands_reference(x, saturation, water_capacity, strand, rad
     with np.errstate(divide='ignore', invalid='ignore'):
         s = np.where(water_capacity > 0.0, saturation + water_in / water_capacity, saturation)
     return np.clip(s, 0.0, 1.0)
+
+
+def own_strand_share_reference(base, weights, inside, strand_offset, strand_count, values,
+                               window):
+    """``cohesion.own_strand_share`` by plain loops: per particle, ``sum_j K_ij q_j`` and its
+    slopes over its strand's particles within ``window`` indices, both inside the grid.
+
+    ``K_ij`` per axis is the sum over the cells both stencils cover of ``w(x_i) w(x_j)``; the
+    slope takes ``w(x_i)``'s derivative ``(f - 1/2, -2 f, f + 1/2)``, ``f = w_2 - w_0``.
+    """
+    own = np.zeros((base.shape[0], 7))
+    for first, count in zip(strand_offset, strand_count):
+        for i in range(first, first + count):
+            if not inside[i]:
+                continue
+            f = weights[i, :, 2] - weights[i, :, 0]
+            slopes = np.stack([f - 0.5, -2.0 * f, f + 0.5], axis=1)
+            for j in range(max(first, i - window), min(first + count, i + window + 1)):
+                if not inside[j]:
+                    continue
+                k, s = np.zeros(3), np.zeros(3)
+                for a in range(3):
+                    for t in range(3):
+                        u = base[i, a] + t - base[j, a]
+                        if 0 <= u <= 2:
+                            k[a] += weights[i, a, t] * weights[j, a, u]
+                            s[a] += slopes[a, t] * weights[j, a, u]
+                grad = np.array([s[0] * k[1] * k[2], k[0] * s[1] * k[2], k[0] * k[1] * s[2]])
+                own[i, 0] += k.prod() * values[j, 0]
+                own[i, 1:4] += grad * values[j, 0]
+                own[i, 4:7] += grad * values[j, 1]
+    return own

@@ -7,7 +7,8 @@ import pytest
 
 from conftest import vigorous_pose
 from test_density import make_state, random_strands
-from wethair_ros.sim.cohesion import CohesionPass, VolumeCohesionPass
+from references import own_strand_share_reference
+from wethair_ros.sim.cohesion import CohesionPass, own_strand_share, VolumeCohesionPass
 from wethair_ros.sim.density import capped_rho, DensityPass
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim import volume
@@ -83,6 +84,25 @@ def test_own_strand_part_is_exact(shaken):
     own = st.density - st.density_other
     rho, other = exact_fields(st, shaken.density_pass.h)
     np.testing.assert_allclose(own, rho - other, rtol=1e-12, atol=0.0)
+
+
+def test_eq1_own_strand_share_matches_plain_loops(shaken):
+    """The own strand's share of eq. 1's volume (each pair evaluated once for both particles)
+    equals the per-particle sums, on a shaken scalp with random channel values."""
+    st = shaken.state
+    vol = shaken.cohesion
+    grid = vol.grid
+    grid.build(st.x, st.n)
+    values = np.random.default_rng(5).uniform(0.5, 2.0, (st.n, 2))
+    own = np.zeros((st.n, 8))
+    own_strand_share(st.strand_offset, st.strand_count, grid.base, grid.weights, grid.padded,
+                     grid.inside, values, grid.stencil_window, own)
+    expected = own_strand_share_reference(grid.base, grid.weights, grid.inside,
+                                          st.strand_offset, st.strand_count, values,
+                                          grid.stencil_window)
+    assert np.all(expected[grid.inside, 0] > 0.0)          # the self term at least
+    np.testing.assert_allclose(own[:, :7], expected, rtol=1e-10,
+                               atol=1e-12 * np.abs(expected).max())
 
 
 def test_translation_with_the_head_frame_changes_nothing(random_state):

@@ -70,7 +70,7 @@ import numpy as np
 from numba import njit, prange
 
 from .neighbours import CHUNKS, FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
-from .volume import axis_overlap, VolumeGrid
+from .volume import axis_overlap_pair, VolumeGrid
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
 KERNELS = {'literal': LITERAL, 'shifted': SHIFTED, 'remapped': REMAPPED,
@@ -520,6 +520,20 @@ def _gather_gradients(base, weights, field, i, ny, nz):
     return a0, ax, ay, az, bx, by, bz
 
 
+@njit(cache=True, nogil=True, inline='always')
+def _add_share(own, i, k, gx, gy, gz, values, j):
+    """``own[i] += (K, grad K) q_j``: ``A, grad A`` from ``RHO``, ``grad B`` from ``SAT_RHO``."""
+    v = values[j, RHO]
+    own[i, 0] += k * v
+    own[i, 1] += gx * v
+    own[i, 2] += gy * v
+    own[i, 3] += gz * v
+    v = values[j, SAT_RHO]
+    own[i, 4] += gx * v
+    own[i, 5] += gy * v
+    own[i, 6] += gz * v
+
+
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
 def own_strand_share(strand_offset, strand_count, base, weights, padded, inside, values,
                      window, own):
@@ -529,42 +543,34 @@ def own_strand_share(strand_offset, strand_count, base, weights, padded, inside,
     indices whose stencils meet i's (``sum_j K_ij q_j`` and its slopes, ``q`` the ``RHO`` and
     ``SAT_RHO`` channels of ``values``). Strand by strand, in index order: the neighbours'
     stencils lie next to each other in memory (inside the cell-ordered gather they were cache
-    misses: eq. 1 from the volume took 13.1 against 11.6 ms at 1,000 x 32).
+    misses: eq. 1 from the volume took 13.1 against 11.6 ms at 1,000 x 32). Each pair is
+    evaluated once for both particles (``axis_overlap_pair``: ``K`` is symmetric, the slopes
+    are each particle's own), into rows that only this strand's iteration writes.
     """
     for s in prange(strand_offset.size):
         first = strand_offset[s]
         end = first + strand_count[s]
         for i in range(first, end):
-            a0 = ax = ay = az = bx = by = bz = 0.0
-            if inside[i]:
-                cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
-                for j in range(max(first, i - window), min(end, i + window + 1)):
-                    if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
-                            or abs(base[j, 2] - cz) > 2 or not inside[j]):
-                        continue                  # the stencils do not meet
-                    kx, sx = axis_overlap(base, weights, padded, i, j, 0)
-                    ky, sy = axis_overlap(base, weights, padded, i, j, 1)
-                    kz, sz = axis_overlap(base, weights, padded, i, j, 2)
-                    k = kx * ky * kz
-                    gx = sx * ky * kz
-                    gy = kx * sy * kz
-                    gz = kx * ky * sz
-                    v = values[j, RHO]
-                    a0 += k * v
-                    ax += gx * v
-                    ay += gy * v
-                    az += gz * v
-                    v = values[j, SAT_RHO]
-                    bx += gx * v
-                    by += gy * v
-                    bz += gz * v
-            own[i, 0] = a0
-            own[i, 1] = ax
-            own[i, 2] = ay
-            own[i, 3] = az
-            own[i, 4] = bx
-            own[i, 5] = by
-            own[i, 6] = bz
+            for c in range(7):
+                own[i, c] = 0.0
+        for i in range(first, end):
+            if not inside[i]:
+                continue
+            kx, sx, _ = axis_overlap_pair(base, weights, padded, i, i, 0)
+            ky, sy, _ = axis_overlap_pair(base, weights, padded, i, i, 1)
+            kz, sz, _ = axis_overlap_pair(base, weights, padded, i, i, 2)
+            _add_share(own, i, kx * ky * kz, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, i)
+            cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
+            for j in range(i + 1, min(end, i + window + 1)):
+                if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
+                        or abs(base[j, 2] - cz) > 2 or not inside[j]):
+                    continue                  # the stencils do not meet
+                kx, sx, tx = axis_overlap_pair(base, weights, padded, i, j, 0)
+                ky, sy, ty = axis_overlap_pair(base, weights, padded, i, j, 1)
+                kz, sz, tz = axis_overlap_pair(base, weights, padded, i, j, 2)
+                k = kx * ky * kz
+                _add_share(own, i, k, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, j)
+                _add_share(own, j, k, tx * ky * kz, kx * ty * kz, kx * ky * tz, values, i)
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH, error_model='numpy')

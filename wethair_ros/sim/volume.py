@@ -240,6 +240,28 @@ def axis_overlap(base, weights, padded, i, j, a):
 
 
 @njit(cache=True, nogil=True, inline='always')
+def axis_overlap_pair(base, weights, padded, i, j, a):
+    """``axis_overlap`` of ``(i, j)`` and the slope of ``(j, i)``: ``(value, slope_i, slope_j)``.
+
+    The value is symmetric; ``slope_j`` sums ``j``'s slopes against ``i``'s weights, read from
+    ``padded[i]`` at the opposite offset. One call serves both particles of a pair.
+    """
+    d = min(3, max(-3, base[j, a] - base[i, a]))
+    o = np.uint64(3 - d)
+    p0 = padded[j, a, o]
+    p1 = padded[j, a, o + np.uint64(1)]
+    p2 = padded[j, a, o + np.uint64(2)]
+    r = np.uint64(3 + d)
+    q0 = padded[i, a, r]
+    q1 = padded[i, a, r + np.uint64(1)]
+    q2 = padded[i, a, r + np.uint64(2)]
+    d0, d1, d2 = spline_slopes(weights, i, a)
+    e0, e1, e2 = spline_slopes(weights, j, a)
+    return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
+            d0 * p0 + d1 * p1 + d2 * p2, e0 * q0 + e1 * q1 + e2 * q2)
+
+
+@njit(cache=True, nogil=True, inline='always')
 def stencil_overlap(base, weights, padded, i, j):
     """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product over the three axes."""
     return (axis_overlap(base, weights, padded, i, j, 0)[0]
