@@ -120,3 +120,16 @@ def own_strand_share_reference(base, weights, inside, strand_offset, strand_coun
                 own[i, 1:4] += grad * values[j, 0]
                 own[i, 4:7] += grad * values[j, 1]
     return own
+
+
+def splat_reference(base, weights, inside, values, dims):
+    """``volume.splat`` by plain loops: each inside particle's row of ``values`` times its
+    27 weights ``w_a w_b w_c``, added cell by cell; the field flat, cells x slowest, the
+    channels of a cell together."""
+    channels = values.shape[1]
+    field = np.zeros((dims[0], dims[1], dims[2], channels))
+    for i in np.nonzero(inside)[0]:
+        bx, by, bz = base[i]
+        stencil = np.einsum('a,b,c->abc', weights[i, 0], weights[i, 1], weights[i, 2])
+        field[bx:bx + 3, by:by + 3, bz:bz + 3] += stencil[..., None] * values[i]
+    return field.ravel()

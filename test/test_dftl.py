@@ -63,6 +63,26 @@ def test_roots_follow_the_head(small_scalp):
         np.testing.assert_allclose(roots, sim.root_anchors(), atol=1e-12)
 
 
+def test_carry_to_moves_the_hair_with_the_head_as_one_rigid_body(small_scalp):
+    """Time a slow node skips: the hair keeps its head-frame shape and its motion turns."""
+    sim = HairSimulator(small_scalp)
+    for k in range(30):
+        sim.set_head_pose(*vigorous_pose((k + 1) * DT))
+        sim.step(DT)
+    st = sim.state
+    local_before = (st.x - sim.head.position) @ sim.head.matrix()
+    v_local_before = st.v @ sim.head.matrix()
+    assert np.abs(v_local_before).max() > 0.01          # moving hair: the velocity test bites
+    turn = quat_from_axis_angle([0.3, -1.0, 0.5], 0.7)
+    sim.carry_to([0.4, -0.2, 1.1], turn)
+    np.testing.assert_allclose(sim.head.position, [0.4, -0.2, 1.1])
+    np.testing.assert_allclose((st.x - sim.head.position) @ sim.head.matrix(), local_before,
+                               atol=1e-12)
+    np.testing.assert_allclose(st.v @ sim.head.matrix(), v_local_before, atol=1e-12)
+    np.testing.assert_allclose(st.x[st.strand_offset], sim.root_anchors(), atol=1e-12)
+    assert segment_strain(sim) < 1e-4
+
+
 def test_hanging_strand_stays_at_rest():
     sim = HairSimulator({'groom.kind': 'two_strands', 'cohesion.enabled': False,
                          'adaptive.enabled': False})

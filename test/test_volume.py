@@ -7,7 +7,7 @@ import pytest
 
 from conftest import vigorous_pose
 from test_density import make_state, random_strands
-from references import own_strand_share_reference
+from references import own_strand_share_reference, splat_reference
 from wethair_ros.sim.cohesion import CohesionPass, own_strand_share, VolumeCohesionPass
 from wethair_ros.sim.density import capped_rho, DensityPass
 from wethair_ros.sim.simulator import HairSimulator
@@ -103,6 +103,37 @@ def test_eq1_own_strand_share_matches_plain_loops(shaken):
     assert np.all(expected[grid.inside, 0] > 0.0)          # the self term at least
     np.testing.assert_allclose(own[:, :7], expected, rtol=1e-10,
                                atol=1e-12 * np.abs(expected).max())
+
+
+@pytest.mark.parametrize('channels', [1, 2])
+def test_splat_matches_plain_loops_on_any_thread_count(shaken, channels):
+    """The splat (two phases over slabs cut by particle count, each zeroing its own columns)
+    adds every particle's 27 weights once, on a shaken scalp and on hair bunched into a few
+    x columns (narrow and empty slabs), with 1 and 2 threads alike to the bit."""
+    st = shaken.state
+    grid = volume.VolumeGrid(st, channels=channels)
+    grid.set_cell_size(shaken.density_pass.h)
+    values = np.random.default_rng(7).uniform(0.5, 2.0, (st.n, channels))
+    bunched = st.x.copy()
+    bunched[:, 0] = st.x[0, 0] + 0.02 * (bunched[:, 0] - st.x[0, 0])  # x squeezed 50x
+    caller = numba.get_num_threads()
+    try:
+        for x in (st.x, bunched):
+            grid.build(x, st.n)
+            expected = splat_reference(grid.base, grid.weights, grid.inside, values,
+                                       grid.box_dims)
+            fields = []
+            for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+                numba.set_num_threads(threads)
+                grid.field[:] = np.nan                 # every cell must be written
+                grid.splat(values)
+                fields.append(grid.field.copy())
+            assert expected.max() > 0.0 and np.all(np.diff(grid.slabs) >= 0)
+            np.testing.assert_allclose(fields[0], expected, rtol=1e-12, atol=1e-15)
+            np.testing.assert_array_equal(fields[0], fields[1])
+    finally:
+        numba.set_num_threads(caller)
+    assert grid.box_dims[0] < 2 * volume.SLABS            # the bunched hair: narrow slabs
 
 
 def test_translation_with_the_head_frame_changes_nothing(random_state):

@@ -55,6 +55,7 @@ def test_after_the_warm_up_a_run_compiles_no_kernel(context, scene):
         Parameter(k, value=v) for k, v in params.items()])
     try:
         shake(node)
+        node.sim.carry_to(np.array([0.0, 0.0, 0.1]), np.array([0.0, 0.0, 0.0, 1.0]))
         assert node.sim.output.refined_count > 0 and np.isfinite(node.sim.state.x).all()
     finally:
         node.destroy_node()

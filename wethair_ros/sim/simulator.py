@@ -134,10 +134,9 @@ class HairSimulator:
         old_rot, old_position = self.head.matrix(), self.head.position.copy()
         self.head.set_target(position, quaternion)
         self.head.jump_to_target()
-        turn = self.head.matrix() @ old_rot.T
-        st = self.state
-        st.x[:] = (st.x - old_position) @ turn.T + self.head.position
-        st.v[:] = st.v @ turn.T
+        with self._threads():
+            dftl.carry_rigidly(self.state.x, self.state.v, self.head.matrix() @ old_rot.T,
+                               old_position, self.head.position)
 
     def set_wetness(self, value):
         """Wetness target in [0, 1]; raises ``ValueError`` otherwise."""
@@ -433,7 +432,8 @@ def warm_up(params=None):
     needs; which ones a run calls depends only on the passes that run. A dry first step skips
     cohesion and the water exchange, and still hair skips the head collision and refinement:
     two soaked strands thick enough to touch, on a turning head, run them all, in each way
-    strands interact (``WARM_UP_PATHS``), with render strands. Otherwise they would compile in
+    strands interact (``WARM_UP_PATHS``), with render strands, then carry the hair rigidly
+    (``carry_to``, what a node behind real time calls). Otherwise they would compile in
     the middle of a run (seconds each on a cold cache). Returns the last tiny simulator, for
     warming what reads its output.
     """
@@ -446,4 +446,5 @@ def warm_up(params=None):
             angle = 0.3 * (k + 1)
             tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
             tiny.step(1.0 / 60.0)
+        tiny.carry_to(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))   # a node behind real time
     return tiny

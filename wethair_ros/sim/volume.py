@@ -26,8 +26,10 @@ far a particle flies. A particle outside the box, or not finite, splats and gath
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
 Race-free and deterministic: the splat sorts particles by (x, y) pencil (counting sort) and
-adds them in three phases of columns 3 apart, whose 3-column stencils never overlap; the
-gather and the own-strand terms are per particle. Threads do not change a bit of the result.
+adds them in two phases over slabs of x columns (even slabs, then odd), at least 2 columns
+wide, so that the 3-column stencils of one phase never overlap; the slabs are cut by particle
+count, not by thread; the gather and the own-strand terms are per particle. Threads do not
+change a bit of the result.
 
 Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s, h =
 32.2 mm; ``docs/experiments/measure_volume.py``), against the pair pass, relative differences
@@ -63,6 +65,7 @@ from .neighbours import CHUNKS, chunk_range, FASTMATH
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
 MAX_CELLS = 1 << 22          # the occupied box holds at most this many values (32 MiB)
 MARGIN_CELLS = 2
+SLABS = 8                    # splat: x slabs, 4 a phase (``slab_bounds``; even, for the phases)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -171,44 +174,81 @@ def sort_cells(n, base, inside, dims, start, fill, order):
             fill[c] += 1
 
 
+@njit(cache=True, nogil=True)
+def slab_bounds(start, nx, ny, bounds):
+    """Split the x columns into ``bounds.size - 1`` slabs of about equal particle counts.
+
+    Slab ``k`` is the base columns ``[bounds[k], bounds[k + 1])``, at least 2 wide, so that
+    slabs of one parity never write the same cell (a stencil spans its base column and the 2
+    after it); near the end a slab may be narrower, and the rest empty. ``start``: see
+    ``sort_cells``. The bounds depend on the particles only, not on the thread count.
+    """
+    slabs = bounds.size - 1
+    total = start[nx * ny]
+    bounds[0] = 0
+    c = 0
+    for k in range(1, slabs):
+        c = max(c, bounds[k - 1] + 2)
+        while c < nx and start[c * ny] < total * k // slabs:
+            c += 1
+        bounds[k] = min(c, nx)
+    bounds[slabs] = nx
+
+
+@njit(cache=True, nogil=True, inline='always', fastmath=FASTMATH)
+def _splat_particle(values, base, weights, i, ny, nz, two, field):
+    """Particle ``i``'s row of ``values`` into the 27 cells of its stencil."""
+    channels = 2 if two else 1
+    w = weights[i]
+    v = values[i, 0]
+    u = values[i, 1] if two else 0.0
+    v0, v1, v2 = w[2, 0] * v, w[2, 1] * v, w[2, 2] * v
+    u0, u1, u2 = w[2, 0] * u, w[2, 1] * u, w[2, 2] * u
+    corner = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
+    for a in range(3):
+        wa = w[0, a]
+        for b in range(3):
+            wab = wa * w[1, b]
+            row = (corner + (a * ny + b) * nz) * channels
+            field[row] += wab * v0
+            field[row + channels] += wab * v1
+            field[row + 2 * channels] += wab * v2
+            if two:
+                field[row + 1] += wab * u0
+                field[row + 1 + channels] += wab * u1
+                field[row + 1 + 2 * channels] += wab * u2
+
+
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
-def splat(values, base, weights, start, order, dims, field):
+def splat(values, base, weights, start, order, dims, bounds, field):
     """Each particle's row of ``values`` (N, 1 or 2) into ``field`` (nx * ny * nz * C, flat).
 
-    Columns 3 apart at a time, so no two threads write the same cell. A stencil's z row of 3
-    cells and their channels are contiguous; the row is weighted once per particle and added
-    to the 9 rows, written out for one or two channels (a loop over the channels ran 2x
-    slower, and a scratch row per column 1.5-2x).
+    Two parallel phases over the slabs of ``slab_bounds`` (even slabs, then odd), so no two
+    threads write the same cell and every thread gets about the same number of particles;
+    each slab zeroes the columns that no other slab writes before it (even: its own and the
+    2 it spills into; odd: the rest of its own). Three phases of columns 3 apart and a
+    zeroing pass (4 parallel regions, a thread idle where the hair is unevenly spread) took
+    1.0 against 0.69 ms on eq. 1's grid at 1,000 x 32. A stencil's z row of 3 cells and their
+    channels are contiguous; the row is weighted once per particle and added to the 9 rows,
+    written out for one or two channels (a loop over the channels ran 2x slower, and a
+    scratch row per column 1.5-2x).
     """
     nx, ny, nz = dims[0], dims[1], dims[2]
-    channels = values.shape[1]
-    two = channels == 2
-    per_x = ny * nz
-    for c in prange(nx):
-        field[c * per_x * channels:(c + 1) * per_x * channels] = 0.0
-    for phase in range(3):
-        for g in prange((nx - phase + 2) // 3):
-            c = phase + 3 * g
-            for k in range(start[c * ny], start[(c + 1) * ny]):
-                i = order[k]
-                w = weights[i]
-                v = values[i, 0]
-                u = values[i, 1] if two else 0.0
-                v0, v1, v2 = w[2, 0] * v, w[2, 1] * v, w[2, 2] * v
-                u0, u1, u2 = w[2, 0] * u, w[2, 1] * u, w[2, 2] * u
-                corner = (base[i, 0] * ny + base[i, 1]) * nz + base[i, 2]
-                for a in range(3):
-                    wa = w[0, a]
-                    for b in range(3):
-                        wab = wa * w[1, b]
-                        row = (corner + (a * ny + b) * nz) * channels
-                        field[row] += wab * v0
-                        field[row + channels] += wab * v1
-                        field[row + 2 * channels] += wab * v2
-                        if two:
-                            field[row + 1] += wab * u0
-                            field[row + 1 + channels] += wab * u1
-                            field[row + 1 + 2 * channels] += wab * u2
+    two = values.shape[1] == 2
+    per_column = ny * nz * values.shape[1]
+    slab_bounds(start, nx, ny, bounds)
+    slabs = bounds.size - 1
+    for phase in range(2):
+        for g in prange(slabs // 2):
+            k = 2 * g + phase
+            first, end = bounds[k], bounds[k + 1]
+            if phase == 0:
+                zero_from, zero_to = first, min(end + 2, bounds[min(k + 2, slabs)])
+            else:
+                zero_from, zero_to = min(first + 2, end), end
+            field[zero_from * per_column:zero_to * per_column] = 0.0
+            for j in range(start[first * ny], start[end * ny]):
+                _splat_particle(values, base, weights, order[j], ny, nz, two, field)
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -347,6 +387,7 @@ class VolumeGrid:
         self.padded = np.zeros((n, 3, 9))
         self.inside = np.zeros(n, dtype=np.bool_)
         self.order = np.zeros(n, dtype=np.int64)
+        self.slabs = np.zeros(SLABS + 1, dtype=np.int64)
         self.rot = np.eye(3)
         self.trans = np.zeros(3)
         self.box_first = np.zeros(3, dtype=np.int64)
@@ -452,7 +493,7 @@ class VolumeGrid:
     def splat(self, values):
         """Rows of ``values`` (N, channels) of the built particles into ``field``."""
         splat(values, self.base, self.weights, self.start, self.order, self.box_dims,
-              self.field)
+              self.slabs, self.field)
 
 
 class VolumePass(DensityPass):
