@@ -39,7 +39,8 @@ def shake(sim, steps, amplitude=0.6, frequency=1.5):
 
 
 def spread(render, guide_positions_at, points):
-    """Mean distance of render points ``points`` (index k along each strand) to their guide's."""
+    """Mean distance of render points ``points`` (index k along each strand) to their guide's,
+    in ``render``'s last build."""
     out = render.output
     dists = []
     for k in points:
@@ -60,6 +61,25 @@ def test_off_builds_nothing():
     sim.step(DT)
     assert sim.render is None and sim.render_output is None and sim.render_ms == 0.0
     assert sim.stats()['render_ms'] == 0.0
+
+
+def test_built_when_read_for_the_state_they_are_read_in(monkeypatch):
+    """Steps nobody draws build no render strands; a read after a step, a reset or carrying
+    the hair builds them once, for the state as it is then."""
+    sim = sim_of(wetness__initial=1.0)
+    builds = []
+    build = sim.render.build
+    monkeypatch.setattr(sim.render, 'build', lambda *a: (builds.append(1), build(*a))[1])
+    shake(sim, 3)
+    assert builds == []
+    out = sim.render_output
+    assert builds == [1] and sim.render_output is out and builds == [1]   # once a state
+    np.testing.assert_allclose(out.positions[out.curve_offset],
+                               sim.head.to_world(sim.render.root_local), atol=POSITION_ATOL)
+    sim.carry_to([0.1, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0])
+    np.testing.assert_allclose(sim.render_output.positions[out.curve_offset],
+                               sim.head.to_world(sim.render.root_local), atol=POSITION_ATOL)
+    assert builds == [1, 1] and sim.stats()['render_ms'] > 0.0
 
 
 def test_layout_counts_and_lengths():
@@ -91,9 +111,9 @@ def test_roots_on_the_scalp_around_their_guide_and_following_the_head():
     from_own = np.linalg.norm(render.root_local - roots[own], axis=1)
     assert np.all(from_own <= 1.05 * ROOT_SPREAD * nearest[own])
     assert np.median(from_own) > 0.2 * np.median(nearest)          # spread, not on the guide
-    out = render.output
     for _ in range(3):
         shake(sim, 10)
+        out = sim.render_output                  # built on this read, for the moved state
         np.testing.assert_allclose(out.positions[out.curve_offset],
                                    sim.head.to_world(render.root_local), rtol=0,
                                    atol=POSITION_ATOL)
@@ -107,8 +127,10 @@ def test_kernel_equals_the_numpy_reference_on_a_moving_wet_head():
     ref_pos, ref_sat = build_render_strands_reference(
         render, st.x, st.saturation, st.strand_offset, st.strand_count, sim.head.matrix(),
         sim.head.position, sim._collision_axes, True, sim.params['render.gather'])
-    np.testing.assert_allclose(render.output.positions, ref_pos, rtol=0, atol=POSITION_ATOL)
-    np.testing.assert_allclose(render.output.saturation, ref_sat, rtol=0, atol=SATURATION_ATOL)
+    np.testing.assert_allclose(sim.render_output.positions, ref_pos, rtol=0,
+                               atol=POSITION_ATOL)
+    np.testing.assert_allclose(sim.render_output.saturation, ref_sat, rtol=0,
+                               atol=SATURATION_ATOL)
     assert ref_sat.max() > 0.5
 
 
@@ -166,7 +188,7 @@ def test_render_strands_follow_their_guides():
     sim = sim_of()
     shake(sim, 60)
     render, st = sim.render, sim.state
-    out = render.output
+    out = sim.render_output
     for r in range(0, render.n_strands, 7):
         pts = out.positions[out.curve_offset[r]:out.curve_offset[r] + out.curve_count[r]]
         k = np.arange(len(pts))
@@ -205,6 +227,7 @@ def test_soaked_hair_after_motion_is_gathered_into_wisps_dry_hair_is_not():
     for wetness in (0.0, 1.0):
         sim = sim_of(wetness__initial=wetness)
         shake(sim, 90)
+        assert sim.render_output is sim.render.output      # the read builds them
         runs[wetness] = spread(sim.render, guide_points(sim), [2, 10])
     dry, wet = runs[0.0], runs[1.0]
     assert wet[1] < 0.5 * dry[1]
@@ -376,8 +399,11 @@ def test_the_node_publishes_render_markers_only_when_asked():
         assert np.linalg.norm(xyz, axis=1).min() > 0.1                    # outside the head
         assert diagnostic_values(diag[-1].status[0])['render_ms'] > 0.0
     with node_and_probe(77, {**params, 'render.markers_decimation': 0}) as (proc, probe):
-        got, clouds = [], []
+        got, clouds, diag = [], [], []
         probe.node.create_subscription(MarkerArray, '/hair/render_markers', got.append, 1)
         probe.node.create_subscription(PointCloud2, '/hair/points', clouds.append, 1)
-        assert probe.spin_until(lambda: len(clouds) >= 10, 30.0), proc.output()
+        probe.node.create_subscription(DiagnosticArray, '/diagnostics', diag.append, 10)
+        assert probe.spin_until(lambda: len(clouds) >= 10 and diag, 30.0), proc.output()
         assert got == []
+        # Nobody draws them (no render markers, no recording): never built.
+        assert diagnostic_values(diag[-1].status[0])['render_ms'] == 0.0

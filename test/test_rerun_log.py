@@ -199,16 +199,20 @@ def groom():
 
 @pytest.fixture(scope='module')
 def recording(tmp_path_factory, groom):
-    """10 calls at decimation 3, all strands, closed: (path, outputs logged, errors)."""
+    """10 calls at decimation 3, all strands, closed: (path, outputs logged, errors,
+    ``wants_render`` before each call)."""
     path = tmp_path_factory.mktemp('rec') / 'hair.rrd'
     errors = Errors()
     logger = RerunLogger('file', path=str(path), decimation=3, max_strands=1000,
                          hair_radius=0.001, log_error=errors)
     logger.log_head_shape([0.1, 0.12, 0.1])
-    logged = [logger.log_frame(*frame_args(step, groom, head_z=0.001 * step))
-              for step in range(10)]
+    logged, wanted = [], []
+    for step in range(10):
+        wanted.append(logger.wants_render)
+        logged.append(logger.log_frame(*frame_args(step, groom, head_z=0.001 * step)))
     logger.close()
-    return path, logged, errors
+    assert not logger.wants_render                   # closed: nothing more is logged
+    return path, logged, errors, wanted
 
 
 # --- pure helpers -----------------------------------------------------------------------------
@@ -266,7 +270,7 @@ def test_colour_map_goes_from_pale_dry_to_dark_blue_wet():
 
 # --- file recordings --------------------------------------------------------------------------
 def test_recording_verifies_and_has_the_entities(recording):
-    path, logged, errors = recording
+    path, logged, errors, _ = recording
     assert errors == []
     result = rerun_verify(path)
     assert result.returncode == 0, result.stdout + result.stderr
@@ -299,8 +303,9 @@ def test_recording_verifies_and_has_the_entities(recording):
 
 
 def test_decimation_logs_every_third_call_on_all_timelines(recording):
-    path, logged, _ = recording
+    path, logged, _, wanted = recording
     assert logged == [True, False, False, True, False, False, True, False, False, True]
+    assert wanted == logged          # the node builds render strands for these calls only
     batches = read_recording(path)['/world/hair/guides']['temporal']
     steps = column(batches, 'step').to_numpy()
     assert steps.tolist() == [0, 3, 6, 9]
@@ -311,7 +316,7 @@ def test_decimation_logs_every_third_call_on_all_timelines(recording):
 
 
 def test_logged_points_are_the_guides_and_refined_particles(recording, groom):
-    path, _, _ = recording
+    path, _, _, _ = recording
     entities = read_recording(path)
     guides = column(entities['/world/hair/guides']['temporal'], 'Points3D:positions')
     refined = column(entities['/world/hair/refined']['temporal'], 'Points3D:positions')
@@ -324,7 +329,7 @@ def test_logged_points_are_the_guides_and_refined_particles(recording, groom):
 
 
 def test_strands_follow_the_curves_coloured_along_their_length(recording, groom):
-    path, _, _ = recording
+    path, _, _, _ = recording
     batches = read_recording(path)['/world/hair/strands']['temporal']
     strips = column(batches, 'LineStrips3D:strips')[0]           # first logged frame
     colours = column(batches, 'LineStrips3D:colors')[0].values.to_numpy(zero_copy_only=False)
@@ -342,7 +347,7 @@ def test_strands_follow_the_curves_coloured_along_their_length(recording, groom)
 
 
 def test_head_transform_and_stats_series(recording, groom):
-    path, _, _ = recording
+    path, _, _, _ = recording
     entities = read_recording(path)
     head = entities['/world/head']['temporal']
     translation = vectors(column(head, 'Transform3D:translation'))

@@ -508,7 +508,11 @@ class WetHairNode(Node):
             self.unpublished_non_finite += 1     # the fault guard should make this impossible
             self._warn('unpublished', 'non-finite particle state: nothing published this step')
             return
-        render = self.sim.render_output
+        render_markers = bool(c['render.markers_decimation']
+                              and step % c['render.markers_decimation'] == 0)
+        # Render strands only for a step that draws them: building them costs ~1 ms a step.
+        render = (self.sim.render_output if render_markers or self.rerun.wants_render
+                  else None)
         # The recording first: a signal that shuts the context down under this step makes the
         # publishers fail, and the recording still has every step the summary counts.
         if self.rerun.active:
@@ -531,8 +535,7 @@ class WetHairNode(Node):
             self._previous_markers = marker_count(self.sim.state.n_strands,
                                                   c['markers.max_strands'])
             self._first_published()
-        if render is not None and c['render.markers_decimation'] \
-                and step % c['render.markers_decimation'] == 0:
+        if render is not None and render_markers:
             self.render_markers_pub.publish(build_marker_array_serialized(
                 render, stamp, frame, max_strands=c['render.markers_max_strands'],
                 previous_count=self._previous_render_markers))

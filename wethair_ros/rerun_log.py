@@ -314,6 +314,12 @@ class RerunLogger:
         """True while frames are being recorded."""
         return self._rec is not None
 
+    @property
+    def wants_render(self):
+        """True if the next ``log_frame`` logs a frame with render strands in it."""
+        return (self._rec is not None and self.max_render_strands > 0
+                and self._calls % self.decimation == 0)
+
     # --- logging ------------------------------------------------------------------------------
     def log_head_shape(self, semi_axes):
         """The head's collision ellipsoid (semi-axes in the head frame, m), static."""

@@ -94,6 +94,7 @@ class HairSimulator:
             st, per_guide, c.groom.seed, self.head.semi_axes + c.groom.hair_radius
             if self.groom.collide_with_head else None) if per_guide else None
         self.render_ms = 0.0
+        self._render_due = False      # the state moved since the render strands were built
         self._apply_params()
         self.reset()
 
@@ -111,6 +112,7 @@ class HairSimulator:
     def restore(self, snapshot):
         """Go back to a ``snapshot`` of this simulation (or of one of the same groom)."""
         self.state.copy_from(snapshot)
+        self._render_due = True
 
     # --- inputs -------------------------------------------------------------------------------
     def set_head_pose(self, position, quaternion):
@@ -137,6 +139,7 @@ class HairSimulator:
         with self._threads():
             dftl.carry_rigidly(self.state.x, self.state.v, self.head.matrix() @ old_rot.T,
                                old_position, self.head.position)
+        self._render_due = True
 
     def set_wetness(self, value):
         """Wetness target in [0, 1]; raises ``ValueError`` otherwise."""
@@ -157,6 +160,7 @@ class HairSimulator:
                 raise ValueError(f"parameter '{name}' is read-only")
         self.config = self.config.replace(changes)
         self._apply_params()
+        self._render_due = True       # render.gather may have changed
 
     def _apply_params(self):
         c = self.config
@@ -192,7 +196,7 @@ class HairSimulator:
         """All strands back to the rest pose at the head's current target pose, at rest."""
         with self._threads():
             self._reset()
-            self._render()
+        self._render_due = True
 
     def _reset(self):
         self.head.jump_to_target()
@@ -226,7 +230,7 @@ class HairSimulator:
         self._substeps = int(substeps)
         with self._threads():
             self._step(dt)
-            self._render()
+        self._render_due = True
 
     @contextlib.contextmanager
     def _threads(self):
@@ -367,8 +371,6 @@ class HairSimulator:
 
     def _render(self):
         """Render strands from the guides and the head pose; timed apart from the step."""
-        if self.render is None:
-            return
         t0 = time.perf_counter()
         st = self.state
         self.render.build(st.x, st.saturation, st.strand_offset, st.strand_count,
@@ -404,8 +406,19 @@ class HairSimulator:
 
     @property
     def render_output(self):
-        """The render strands of the last step (``RenderOutput``), or None when off."""
-        return None if self.render is None else self.render.output
+        """The render strands of the current state (``RenderOutput``), or None when off.
+
+        Built on the first read after the state moved (a step, ``reset``, ``carry_to``,
+        ``restore``), timed in ``render_ms``: a step whose render strands nobody draws does
+        not pay for them (1 ms at 20,000 render strands of 32 points).
+        """
+        if self.render is None:
+            return None
+        if self._render_due:
+            with self._threads():
+                self._render()
+            self._render_due = False
+        return self.render.output
 
     @property
     def drips(self):

@@ -8,8 +8,9 @@ head radius 0.1 m, hair 0.25 m, soaked, head shaking 20 deg at 1 Hz; or ``--stra
   simulator times (``HairSimulator.stage_ms``, read as the simulator names them), median and
   p10-p90 over the timed steps, after warm-up steps (numba compile or cache load, hair set in
   motion);
-* the render strands (built after each step, timed apart from it: ``HairSimulator.render_ms``;
-  20 per guide at 1000 x 32, the issue's 20,000 x 32) and their ``hair/render_markers``;
+* the render strands (built after each step, on the read of ``HairSimulator.render_output``,
+  timed apart from it: ``HairSimulator.render_ms``; 20 per guide at 1000 x 32, the issue's
+  20,000 x 32) and their ``hair/render_markers``;
 * building the ``hair/points`` PointCloud2 and the ``hair/markers`` MarkerArray (the CDR bytes
   the node publishes; also the message object and the obvious reference builder), and logging
   one Rerun frame to a file;
@@ -200,7 +201,7 @@ def timed_steps(sim, motion, steps, seconds=None, min_steps=MIN_TIMED_STEPS, ren
         totals.append(sim.step_ms)
         for name, ms in sim.stage_ms.items():
             stages.setdefault(name, []).append(ms)
-        if render is not None:
+        if render is not None and sim.render_output is not None:   # the read builds them
             render.append(sim.render_ms)
         if t_end is not None and time.monotonic() > t_end and len(totals) >= min_steps:
             break
@@ -255,7 +256,7 @@ def time_messages(sim, motion, settings, tmpdir):
         times['render_markers'] = []
     for _ in range(settings.message_reps):
         advance(sim, motion, 1)
-        out = sim.output
+        out, render = sim.output, sim.render_output     # the read builds the render strands
         head = HeadShape(sim.head.position, sim.head.quaternion, sim.head.semi_axes)
         t, msg = _time_call(lambda: build_point_cloud(out, stamp, 'world'), 1)
         times['point_cloud'] += t
@@ -268,14 +269,13 @@ def time_messages(sim, motion, settings, tmpdir):
         sizes['marker_array'] = len(data)
         if sim.render is not None:
             t, data = _time_call(lambda: build_marker_array_serialized(
-                sim.render_output, stamp, 'world',
+                render, stamp, 'world',
                 max_strands=p['render.markers_max_strands']), 1)
             times['render_markers'] += t
             sizes['render_markers'] = len(data)
         stats = sim.stats()
         t, _ = _time_call(lambda: rec.log_frame(sim.steps, sim.sim_time, None, sim.head.position,
-                                                sim.head.quaternion, out, stats,
-                                                sim.render_output), 1)
+                                                sim.head.quaternion, out, stats, render), 1)
         times['rerun_frame'] += t
     sizes['rerun_frames'] = rec.frames_logged
     out = sim.output
