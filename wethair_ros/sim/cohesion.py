@@ -574,8 +574,8 @@ def own_strand_share(strand_offset, strand_count, base, weights, padded, inside,
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
-def volume_cohesion(base, weights, inside, order, start, field, dims, values, saturation,
-                    inv_cell, strength, s_global, packed, secant, inv_mass, dt, own, push, out):
+def volume_cohesion(base, weights, inside, field, dims, values, saturation, inv_cell, strength,
+                    s_global, packed, secant, inv_mass, dt, own, push, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -591,21 +591,22 @@ def volume_cohesion(base, weights, inside, order, start, field, dims, values, sa
     pressure: a particle whose other strands' hair exceeds ``packed`` by the fraction ``e``
     moves ``push min(e, 1)`` down its gradient (``collision.packing``: the minimum distance
     from the volume, without contacts).
-    Outside the volume: nothing. Particles are visited in the grid's cell order (``order``,
-    ``start``: see ``volume.sort_cells``), so consecutive ones read the same cells.
+    Outside the volume: nothing. Particles are visited in index order, strand after strand:
+    their rows of the per-particle arrays stream, and a strand's next particle reads cells
+    next to its last (in the grid's cell order the rows were cache misses: the pass took
+    0.92x the time in index order at 1,000 x 32).
     """
     dt2 = dt * dt
     ny, nz = dims[1], dims[2]
-    for i in prange(inside.size):
-        if not inside[i]:
-            out[i, 0] = 0.0
-            out[i, 1] = 0.0
-            out[i, 2] = 0.0
-    located = start[dims[0] * ny]
+    n = inside.size
     for chunk in prange(CHUNKS):
-        k0, k1 = chunk_range(chunk, located, CHUNKS)
-        for k in range(k0, k1):
-            i = order[k]
+        k0, k1 = chunk_range(chunk, n, CHUNKS)
+        for i in range(k0, k1):
+            if not inside[i]:
+                out[i, 0] = 0.0
+                out[i, 1] = 0.0
+                out[i, 2] = 0.0
+                continue
             a0, ax, ay, az, bx, by, bz = _gather_gradients(base, weights, field, i, ny, nz)
             a0 -= own[i, 0]                   # the own strand's share, exactly
             ax -= own[i, 1]
@@ -706,7 +707,7 @@ class VolumeCohesionPass(_Eq1):
         g.splat(self.values)
         own_strand_share(state.strand_offset, state.strand_count, g.base, g.weights, g.padded,
                          g.inside, self.values, g.stencil_window, self.own)
-        volume_cohesion(g.base, g.weights, g.inside, g.order, g.start, g.field, g.box_dims,
+        volume_cohesion(g.base, g.weights, g.inside, g.field, g.box_dims,
                         self.values, state.saturation, g.inv_cell,
                         scale * self.strength_per_scale, s_global, self.packed, self.big_r,
                         state.inv_mass, dt, self.own, self.push, out)

@@ -25,8 +25,8 @@ memory is held for the largest such box so far, at most ``MAX_CELLS`` values, bo
 far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
-Race-free and deterministic: the splat sorts particles by (x, y) pencil (counting sort) and
-adds them in two phases over slabs of x columns (even slabs, then odd), at least 2 columns
+Race-free and deterministic: the splat sorts particles by x column (counting sort) and adds
+them in two phases over slabs of x columns (even slabs, then odd), at least 2 columns
 wide, so that the 3-column stencils of one phase never overlap; the slabs are cut by particle
 count, not by thread; the gather and the own-strand terms are per particle. Threads do not
 change a bit of the result.
@@ -147,49 +147,45 @@ def occupied_box(x, n, rot, trans, origin, inv_cell, dims, chunk_lo, chunk_hi, f
 
 
 @njit(cache=True, nogil=True)
-def sort_cells(n, base, inside, dims, start, fill, order):
-    """Counting sort of the inside particles by stencil pencil (x, y), x slowest.
+def sort_columns(n, base, inside, nx, start, fill, order):
+    """Counting sort of the inside particles by stencil x column, in index order within one.
 
-    The particles of pencil ``c = bx ny + by`` (the cells along z) are
-    ``order[start[c]:start[c + 1]]``; those of x column ``bx`` one run from ``start[bx ny]``.
-    In this order, consecutive particles splat into and gather from the same cells
-    (cache-friendly; a pencil's cells are contiguous). Sorting by pencil rather than by cell
-    costs O(n + nx ny) instead of O(n + nx ny nz): the zeroing and the running sum over every
-    cell took most of the sort (0.5 ms at 1,000 x 32). ``start`` (at least pencils + 1) and
-    ``fill`` (at least pencils) are scratch.
+    The particles of column ``bx`` are ``order[start[bx]:start[bx + 1]]``: the splat's slabs
+    are runs of them. Within a column, index order keeps a strand's particles together, so
+    consecutive ones read their rows in sequence and write cells next to each other (a sort by
+    (x, y) pencil made the density grid's build about 1.1x slower, and no pass faster).
+    ``start`` (at least nx + 1) and ``fill`` (at least nx) are scratch.
     """
-    ny = dims[1]
-    pencils = dims[0] * ny
-    start[:pencils + 1] = 0
+    start[:nx + 1] = 0
     for i in range(n):
         if inside[i]:
-            start[base[i, 0] * ny + base[i, 1] + 1] += 1
-    for c in range(pencils):
+            start[base[i, 0] + 1] += 1
+    for c in range(nx):
         start[c + 1] += start[c]
-    fill[:pencils] = start[:pencils]
+    fill[:nx] = start[:nx]
     for i in range(n):
         if inside[i]:
-            c = base[i, 0] * ny + base[i, 1]
+            c = base[i, 0]
             order[fill[c]] = i
             fill[c] += 1
 
 
 @njit(cache=True, nogil=True)
-def slab_bounds(start, nx, ny, bounds):
+def slab_bounds(start, nx, bounds):
     """Split the x columns into ``bounds.size - 1`` slabs of about equal particle counts.
 
     Slab ``k`` is the base columns ``[bounds[k], bounds[k + 1])``, at least 2 wide, so that
     slabs of one parity never write the same cell (a stencil spans its base column and the 2
     after it); near the end a slab may be narrower, and the rest empty. ``start``: see
-    ``sort_cells``. The bounds depend on the particles only, not on the thread count.
+    ``sort_columns``. The bounds depend on the particles only, not on the thread count.
     """
     slabs = bounds.size - 1
-    total = start[nx * ny]
+    total = start[nx]
     bounds[0] = 0
     c = 0
     for k in range(1, slabs):
         c = max(c, bounds[k - 1] + 2)
-        while c < nx and start[c * ny] < total * k // slabs:
+        while c < nx and start[c] < total * k // slabs:
             c += 1
         bounds[k] = min(c, nx)
     bounds[slabs] = nx
@@ -236,7 +232,7 @@ def splat(values, base, weights, start, order, dims, bounds, field):
     nx, ny, nz = dims[0], dims[1], dims[2]
     two = values.shape[1] == 2
     per_column = ny * nz * values.shape[1]
-    slab_bounds(start, nx, ny, bounds)
+    slab_bounds(start, nx, bounds)
     slabs = bounds.size - 1
     for phase in range(2):
         for g in prange(slabs // 2):
@@ -247,7 +243,7 @@ def splat(values, base, weights, start, order, dims, bounds, field):
             else:
                 zero_from, zero_to = min(first + 2, end), end
             field[zero_from * per_column:zero_to * per_column] = 0.0
-            for j in range(start[first * ny], start[end * ny]):
+            for j in range(start[first], start[end]):
                 _splat_particle(values, base, weights, order[j], ny, nz, two, field)
 
 
@@ -430,12 +426,12 @@ class VolumeGrid:
 
     def _reserve(self, dims):
         """Room for a box of ``dims`` cells; grows (allocates) only past the largest so far."""
-        cells, pencils = int(np.prod(dims)), int(dims[0] * dims[1])
+        cells, columns = int(np.prod(dims)), int(dims[0])
         if cells * self.channels > self._buffer.size:
             room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
             self._buffer = np.zeros(room * self.channels)
-        if pencils > self.fill.size:
-            room = pencils + pencils // 4
+        if columns > self.fill.size:
+            room = columns + columns // 4
             self.start = np.zeros(room + 1, dtype=np.int64)
             self.fill = np.zeros(room, dtype=np.int64)
 
@@ -486,7 +482,8 @@ class VolumeGrid:
         self._set_box(self.box_first, self.box_dims)
         locate(x, n, self.rot, self.trans, self.box_origin, self.inv_cell, self.box_dims,
                self.base, self.weights, self.padded, self.inside)
-        sort_cells(n, self.base, self.inside, self.box_dims, self.start, self.fill, self.order)
+        sort_columns(n, self.base, self.inside, self.box_dims[0], self.start, self.fill,
+                     self.order)
         self.x = x
         self.n = n
 
