@@ -511,6 +511,9 @@ class NodeRun:
             value = ('true' if value else 'false') if isinstance(value, bool) else value
             args += ['-p', f'{key}:={value}']
         self.log = open(self.log_path, 'w')
+        # An earlier run's last messages may still sit in the probe's queues (its process has
+        # exited): taken first, they would count as this run's first message.
+        probe.spin_until(lambda: False, 0.5)
         probe.reset()
         self.t_start = time.monotonic()
         self.proc = subprocess.Popen(
