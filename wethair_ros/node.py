@@ -680,7 +680,8 @@ def warm_up():
     build_marker_array_serialized(tiny.output, TimeMsg(), NODE_NAME, max_strands=1)
     # Render strands are float32: the marker kernels of that type are others.
     build_marker_array_serialized(tiny.render_output, TimeMsg(), NODE_NAME, max_strands=1)
-    log.info(f'kernels ready in {time.monotonic() - t0:.1f} s')
+    log.info(f'kernels ready in {time.monotonic() - t0:.1f} s '
+             f'(numba: {simulator.kernel_runtime()})')
 
 
 def main(args=None):

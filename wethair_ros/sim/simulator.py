@@ -46,6 +46,15 @@ def kernel_threads(requested):
     return available if requested <= 0 else min(int(requested), available)
 
 
+def kernel_runtime():
+    """What runs the parallel kernels, e.g. '2 threads on tbb' (known once one has run)."""
+    try:
+        layer = numba.threading_layer()
+    except ValueError:      # no parallel kernel has run yet
+        layer = 'a threading layer not chosen yet'
+    return f'{numba.config.NUMBA_NUM_THREADS} threads on {layer}'
+
+
 def _state_field(name, doc, settable=True):
     """A property of the simulator that is a number kept in its state."""
     return property(lambda sim: getattr(sim.state, name),
