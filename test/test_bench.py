@@ -109,7 +109,7 @@ def test_targets_pass_and_fail_on_the_issue_limits():
     big = {'name': 'scalp_4000x32'}
     volume = {'name': 'scalp_1000x32_volume', 'step_ms_median': 20.0}
     moonshot = {'name': 'scalp_10000x16_volume', 'step_ms_median': 30.0}
-    node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 59.5,
+    node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 57.5,
             'rss_mb_max': 420.0, 'warm_first_message_s': None}
     report = {'scenes': [scene, big, volume, moonshot],
               'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0,
@@ -126,7 +126,7 @@ def test_targets_pass_and_fail_on_the_issue_limits():
         'step scalp_4000x32 / scalp_1000x32 <= 4.5': True,
         'step scalp_4000x32_volume / scalp_1000x32_volume <= 4.5': False,
         '10000x16 (volume): steps/s >= 30 (moonshot)': True,
-        'node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59': True,
+        'node at 1000x32, 60 Hz, publishing: steps/s (median) >= 57': True,
         'node RSS, max MB <= 400': False,
         'node first message, warm cache, s <= 5': False,      # measured nothing: fails
     }

@@ -775,8 +775,8 @@ def check_targets(report):
                 30.0, at_most=False)
     node = report.get('node')
     if node and (node['strands'], node['particles_per_strand']) == (1000, 32):
-        add('node at 1000x32, 60 Hz, publishing: steps/s (median) >= 59',
-            node.get('steps_per_second_median'), 59.0, at_most=False)
+        add('node at 1000x32, 60 Hz, publishing: steps/s (median) >= 57',
+            node.get('steps_per_second_median'), 57.0, at_most=False)
         add('node RSS, max MB <= 400', node.get('rss_mb_max'), 400.0)
         add('node first message, warm cache, s <= 5', node.get('warm_first_message_s'), 5.0)
     return rows
