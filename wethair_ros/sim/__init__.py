@@ -14,13 +14,11 @@ no change of the node's rate could be measured either way).
 
 import os
 
-# numba's parallel kernels run on Intel TBB where it is installed (setup.py: x86-64): its
-# threads steal work, so a parallel region whose worker the OS has descheduled (the node's
-# executor and DDS threads, a pose stream, the rest of a robot on the same two cores) is
-# finished by the thread that is running. Elsewhere they run on GNU OpenMP, which splits each
-# region statically and waits for every thread, and whose idle threads spin by default: with
-# anything else on the cores a region then waits for a spinner the OS has descheduled (on 2
-# shared cores the default scene stepped in 37-83 ms median and 430-640 ms p90 instead of
-# 25.5 / 27 ms with passive waiting). Read when the OpenMP runtime starts (the first parallel
-# kernel), so it must be set before; a value set by the user wins.
+# numba's parallel kernels run on GNU OpenMP (or on Intel TBB, which numba prefers when the
+# optional `tbb` package is installed: docs/design.md). OpenMP's idle threads spin by default:
+# with anything else on the cores (the node's DDS and executor threads, the rest of a robot) a
+# parallel region then waits for a spinner the OS has descheduled: on 2 shared cores the
+# default scene stepped in 37-83 ms median and 430-640 ms p90 instead of 25.5 / 27 ms with
+# passive waiting. Read when the OpenMP runtime starts (the first parallel kernel), so it must
+# be set before; a value set by the user wins.
 os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')
