@@ -954,16 +954,20 @@ def markdown(report):
     return '\n'.join(lines)
 
 
-def _machine():
-    model = ''
+def cpu_model():
+    """The CPU's model name ('' where /proc/cpuinfo does not say)."""
     try:
         with open('/proc/cpuinfo') as f:
             for line in f:
                 if line.startswith('model name'):
-                    model = line.split(':', 1)[1].strip()
-                    break
+                    return line.split(':', 1)[1].strip()
     except OSError:
         pass
+    return ''
+
+
+def _machine():
+    model = cpu_model()
     import numba
     cores = os.cpu_count()
     usable = len(os.sched_getaffinity(0)) if hasattr(os, 'sched_getaffinity') else cores
