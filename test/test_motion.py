@@ -247,3 +247,22 @@ def test_wetness_schedules():
     assert np.all(w1[(phase >= 0.5) & (phase < 0.75)] == 1.0)
     assert np.all(np.diff(w1[phase > 0.75]) < 0)
     np.testing.assert_allclose(w[one], w[ts < period][:one.sum()], atol=1e-9)
+
+
+def test_head_rotation_follows_every_change_of_pose():
+    """The head remembers two matrices; each is the pose's, however the pose was changed."""
+    from wethair_ros.sim.head import Head
+    head = Head(0.1)
+    np.testing.assert_allclose(head.matrix(), np.eye(3), atol=1e-15)
+    turn = quat_from_axis_angle([0.2, 1.0, -0.4], 0.7)
+    head.set_target([0.0, 0.0, 0.1], turn)
+    poses = list(head.substep_poses(3))       # interpolates, then jumps to the target
+    for _, _, rot, _ in poses:
+        assert np.allclose(rot @ rot.T, np.eye(3), atol=1e-12)
+    np.testing.assert_allclose(poses[-1][2], quat_to_matrix(turn), atol=1e-15)
+    np.testing.assert_allclose(head.matrix(), rodrigues([0.2, 1.0, -0.4], 0.7), atol=1e-12)
+    head.pose[0, 3:] = IDENTITY               # written in place, as a restored snapshot does
+    np.testing.assert_allclose(head.matrix(), np.eye(3), atol=1e-15)
+    other = quat_from_axis_angle([1.0, 0.0, 0.0], -1.2)
+    for q in (turn, other, IDENTITY, turn):   # more quaternions than it remembers
+        np.testing.assert_allclose(head.rotation(q), quat_to_matrix(q), atol=1e-15)

@@ -50,6 +50,7 @@ class Head:
         self.semi_axes = radius * np.array([scale_x, scale_y, 1.0])
         self.pose = np.array([[0.0] * 6 + [1.0]] * 2) if pose is None else pose
         self.path = None      # poses at the end of each substep of the next step, or None
+        self._rotations = []  # (quaternion bytes, matrix) of the last two rotations asked for
 
     position = _pose_view(HEAD_NOW, slice(0, 3), 'Position now (a view into ``pose``).')
     quaternion = _pose_view(HEAD_NOW, slice(3, 7), 'Orientation now (x, y, z, w; a view).')
@@ -91,7 +92,7 @@ class Head:
         path, self.path = self.path, None
         if path is not None and len(path) != substeps:
             raise ValueError(f'the head path has {len(path)} poses for {substeps} substeps')
-        prev_rot = quat_to_matrix(self.quaternion)
+        prev_rot = self.rotation(self.quaternion)
         prev_trans = self.position.copy()
         for k in range(1, substeps + 1):
             if path is not None:
@@ -100,14 +101,28 @@ class Head:
                 t = k / substeps
                 trans = (1.0 - t) * self.position + t * self.target_position
                 quat = quat_slerp(self.quaternion, self.target_quaternion, t)
-            rot = quat_to_matrix(quat)
+            rot = self.rotation(quat)
             yield prev_rot, prev_trans, rot, trans
             prev_rot, prev_trans = rot, trans
         self.jump_to_target()
 
     def matrix(self):
-        """Rotation matrix of the current pose."""
-        return quat_to_matrix(self.quaternion)
+        """Rotation matrix of the current pose (shared: do not modify it)."""
+        return self.rotation(self.quaternion)
+
+    def rotation(self, quaternion):
+        """``quat_to_matrix(quaternion)``, remembered for the last two quaternions asked for.
+
+        A step asks for the pose now and the next one some five times in all; built in NumPy
+        from 4 numbers, each matrix costs more than some kernels. Shared: do not modify it.
+        """
+        key = np.asarray(quaternion, dtype=np.float64).tobytes()
+        for known, matrix in self._rotations:
+            if known == key:
+                return matrix
+        matrix = quat_to_matrix(quaternion)
+        self._rotations = [(key, matrix)] + self._rotations[:1]
+        return matrix
 
     def to_world(self, local):
         """Head-frame points ``(n, 3)`` in the world under the current pose."""
