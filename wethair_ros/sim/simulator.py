@@ -47,12 +47,16 @@ def kernel_threads(requested):
 
 
 def kernel_runtime():
-    """What runs the parallel kernels, e.g. '2 threads on tbb' (known once one has run)."""
+    """What runs the parallel kernels, e.g. 'omp, 2 threads available'.
+
+    The layer is known once a parallel kernel has run; a simulator uses ``threads`` of the
+    available threads (``kernel_threads``).
+    """
     try:
         layer = numba.threading_layer()
     except ValueError:      # no parallel kernel has run yet
-        layer = 'a threading layer not chosen yet'
-    return f'{numba.config.NUMBA_NUM_THREADS} threads on {layer}'
+        layer = 'no threading layer chosen yet'
+    return f'{layer}, {numba.config.NUMBA_NUM_THREADS} threads available'
 
 
 def _state_field(name, doc, settable=True):

@@ -40,6 +40,15 @@ def _timer(dispatcher, totals):
     return timed
 
 
+def _sim_kernels():
+    """``(module, attribute, kernel)``: each numba kernel of ``wethair_ros.sim``'s modules."""
+    for name, module in list(sys.modules.items()):
+        if name.startswith('wethair_ros.sim.') and module is not None:
+            for attr, value in list(vars(module).items()):
+                if isinstance(value, CPUDispatcher):
+                    yield module, attr, value
+
+
 @contextlib.contextmanager
 def timed_kernels(totals):
     """Within: every kernel call of ``wethair_ros.sim`` adds to ``totals[name]`` = [calls, s].
@@ -48,41 +57,36 @@ def timed_kernels(totals):
     is wrapped (one kernel imported into several modules adds to one entry); the kernels
     come back unwrapped on leaving.
     """
-    wrapped = []
-    for name, module in list(sys.modules.items()):
-        if not name.startswith('wethair_ros.sim.') or module is None:
-            continue
-        for attr, value in list(vars(module).items()):
-            if isinstance(value, CPUDispatcher):
-                setattr(module, attr, _timer(value, totals))
-                wrapped.append((module, attr, value))
+    wrapped = list(_sim_kernels())
+    for module, attr, kernel in wrapped:
+        setattr(module, attr, _timer(kernel, totals))
     try:
         yield
     finally:
-        for module, attr, value in wrapped:
-            setattr(module, attr, value)
+        for module, attr, kernel in wrapped:
+            setattr(module, attr, kernel)
 
 
 def parallel_kernels():
     """Names of the kernels compiled ``parallel=True``."""
-    return {kernel_name(value) for name, module in list(sys.modules.items())
-            if name.startswith('wethair_ros.sim.') and module is not None
-            for value in vars(module).values()
-            if isinstance(value, CPUDispatcher) and value.targetoptions.get('parallel')}
+    return {kernel_name(kernel) for _, _, kernel in _sim_kernels()
+            if kernel.targetoptions.get('parallel')}
 
 
 def profile(scene, steps, warm_steps=30):
-    """Step ``scene`` ``warm_steps`` untimed, then ``steps`` timed: (seconds, totals)."""
+    """Step ``scene`` ``warm_steps`` untimed, then ``steps`` timed: (seconds, totals).
+
+    ``seconds``: the simulator's own step times summed (``bench.timed_steps``, what the
+    benchmark's step column reports), so the head's motion between steps is not in it.
+    """
     params, motion_kind = bench.SCENES[scene]
     sim = HairSimulator(params)
     motion = bench.make_motion(motion_kind)
     bench.advance(sim, motion, warm_steps)   # loads the kernels, sets the hair moving
     totals = {}
     with timed_kernels(totals):
-        t0 = time.perf_counter()
-        bench.advance(sim, motion, steps)
-        seconds = time.perf_counter() - t0
-    return seconds, totals
+        step_ms, _ = bench.timed_steps(sim, motion, steps)
+    return sum(step_ms) * 1e-3, totals
 
 
 def table(seconds, totals, steps):
