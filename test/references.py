@@ -92,7 +92,7 @@ def exchange_across_strands_reference(x, saturation, water_capacity, strand, rad
 
 def own_strand_share_reference(base, weights, inside, strand_offset, strand_count, values,
                                window):
-    """``cohesion.own_strand_share`` by plain loops: per particle, ``sum_j K_ij q_j`` and its
+    """``cohesion._own_strand_share`` by plain loops: per particle, ``sum_j K_ij q_j`` and its
     slopes over its strand's particles within ``window`` indices, both inside the grid.
 
     ``K_ij`` per axis is the sum over the cells both stencils cover of ``w(x_i) w(x_j)``; the

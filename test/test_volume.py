@@ -8,7 +8,7 @@ import pytest
 from conftest import vigorous_pose
 from test_density import make_state, random_strands
 from references import own_strand_share_reference, splat_reference
-from wethair_ros.sim.cohesion import CohesionPass, own_strand_share, VolumeCohesionPass
+from wethair_ros.sim.cohesion import CohesionPass, volume_cohesion, VolumeCohesionPass
 from wethair_ros.sim.density import capped_rho, DensityPass
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim import volume
@@ -87,16 +87,20 @@ def test_own_strand_part_is_exact(shaken):
 
 
 def test_eq1_own_strand_share_matches_plain_loops(shaken):
-    """The own strand's share of eq. 1's volume (each pair evaluated once for both particles)
-    equals the per-particle sums, on a shaken scalp with random channel values."""
+    """The own strand's share of eq. 1's volume (each pair evaluated once for both particles),
+    as volume_cohesion takes it out, equals the per-particle sums, on a shaken scalp with
+    random channel values."""
     st = shaken.state
     vol = shaken.cohesion
     grid = vol.grid
     grid.build(st.x, st.n)
     values = np.random.default_rng(5).uniform(0.5, 2.0, (st.n, 2))
-    own = np.zeros((st.n, 8))
-    own_strand_share(st.strand_offset, st.strand_count, grid.base, grid.weights, grid.padded,
-                     grid.inside, values, grid.stencil_window, own)
+    grid.splat(values)
+    own, out = np.full((st.n, 8), np.nan), np.zeros((st.n, 3))
+    volume_cohesion(st.strand_offset, st.strand_count, grid.base, grid.weights, grid.padded,
+                    grid.inside, grid.field, grid.box_dims, values, st.saturation,
+                    grid.inv_cell, 1.0, -1.0, vol.packed, vol.big_r, st.inv_mass, 0.0,
+                    grid.stencil_window, 0.0, own, out)
     expected = own_strand_share_reference(grid.base, grid.weights, grid.inside,
                                           st.strand_offset, st.strand_count, values,
                                           grid.stencil_window)

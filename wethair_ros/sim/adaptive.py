@@ -118,10 +118,28 @@ def _corner_particles(angle, step, kmax):
     return min(max(k, 1), kmax)
 
 
+@njit(cache=True, nogil=True, inline='always')
+def _bent_past(sin_theta, cos_theta, cos_limit, sin_limit):
+    """``atan2(sin_theta, cos_theta) >= limit`` for a limit in [0, 180] degrees, without atan2.
+
+    ``(cos_theta, sin_theta)`` (any positive scale, ``sin_theta >= 0``) lies at or past the
+    limit's direction: their cross product is not negative.
+    """
+    return cos_limit * sin_theta - sin_limit * cos_theta >= 0.0
+
+
 @njit(cache=True, nogil=True, parallel=True)
 def _want_kernel(x, saturation, density_other, strand_offset, strand_count, was_refined,
                  angle_on, angle_off, step, kmax, density_eps, enabled, angle, want_k):
-    """Bend angle and wanted Bezier particles of every guide (the three conditions)."""
+    """Wanted Bezier particles of every guide (the three conditions) and their bend angles.
+
+    The angle (degrees) is computed only where a corner wants particles, for their number
+    and the budget's order; elsewhere it is 0 (the bend tests compare directions instead:
+    atan2 for every guide was most of this kernel's time).
+    """
+    on = math.radians(min(max(angle_on, 0.0), 180.0))
+    off = math.radians(min(max(angle_off, 0.0), 180.0))
+    cos_on, sin_on, cos_off, sin_off = math.cos(on), math.sin(on), math.cos(off), math.sin(off)
     for s in prange(strand_offset.shape[0]):
         o = strand_offset[s]
         c = strand_count[s]
@@ -130,6 +148,12 @@ def _want_kernel(x, saturation, density_other, strand_offset, strand_count, was_
         angle[o + c - 1] = 0.0
         want_k[o + c - 1] = 0
         for i in range(o + 1, o + c - 1):
+            angle[i] = 0.0
+            want_k[i] = 0
+            sparse = (density_other[i] < density_other[i + 1]
+                      or density_other[i] <= density_eps)
+            if not (enabled and sparse and saturation[i] > 0.0):
+                continue
             ax = x[i, 0] - x[i - 1, 0]
             ay = x[i, 1] - x[i - 1, 1]
             az = x[i, 2] - x[i - 1, 2]
@@ -139,16 +163,13 @@ def _want_kernel(x, saturation, density_other, strand_offset, strand_count, was_
             cx = ay * bz - az * by
             cy = az * bx - ax * bz
             cz = ax * by - ay * bx
-            theta = math.atan2(math.sqrt(cx * cx + cy * cy + cz * cz),
-                               ax * bx + ay * by + az * bz) * DEG
-            angle[i] = theta
-            bent = theta >= angle_on or (was_refined[i] and theta >= angle_off)
-            sparse = (density_other[i] < density_other[i + 1]
-                      or density_other[i] <= density_eps)
-            if enabled and bent and sparse and saturation[i] > 0.0:
+            cross = math.sqrt(cx * cx + cy * cy + cz * cz)
+            dot = ax * bx + ay * by + az * bz
+            if (_bent_past(cross, dot, cos_on, sin_on)
+                    or (was_refined[i] and _bent_past(cross, dot, cos_off, sin_off))):
+                theta = math.atan2(cross, dot) * DEG
+                angle[i] = theta
                 want_k[i] = _corner_particles(theta, step, kmax)
-            else:
-                want_k[i] = 0
 
 
 @njit(cache=True, nogil=True)
@@ -316,7 +337,10 @@ def _interior_mask(n, strand_offset, strand_count):
 
 def reference_want(x, saturation, density_other, strand_offset, strand_count, was_refined,
                    angle_on, angle_off, step, kmax, density_eps, enabled):
-    """Reference of ``_want_kernel``: (angle degrees, wanted particles per guide)."""
+    """Reference of ``_want_kernel``: (angle degrees, wanted particles per guide).
+
+    The angle where a corner wants particles, 0 elsewhere, as the kernel gives it.
+    """
     n = x.shape[0]
     interior = _interior_mask(n, strand_offset, strand_count)
     a = np.zeros((n, 3))
@@ -335,7 +359,7 @@ def reference_want(x, saturation, density_other, strand_offset, strand_count, wa
         k = np.full(n, kmax)
     else:
         k = np.clip(np.ceil(angle / step).astype(np.int64) - 1, 1, kmax)
-    return angle, np.where(want, k, 0).astype(np.int32)
+    return np.where(want, angle, 0.0), np.where(want, k, 0).astype(np.int32)
 
 
 def _midpoints(k, strand_offset, strand_count):

@@ -69,7 +69,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from .neighbours import CHUNKS, FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
+from .neighbours import FASTMATH, SpatialHash, chunk_range, gather_sorted, sorted_cell_runs
 from .volume import axis_overlap_pair, VolumeGrid
 
 LITERAL, SHIFTED, REMAPPED, SHIFTED_PEAK, REMAPPED_PEAK = range(5)
@@ -534,48 +534,45 @@ def _add_share(own, i, k, gx, gy, gz, values, j):
     own[i, 6] += gz * v
 
 
-@njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
-def own_strand_share(strand_offset, strand_count, base, weights, padded, inside, values,
-                     window, own):
-    """Each particle's own strand's share of ``_gather_gradients``, exactly, into ``own``.
+@njit(cache=True, nogil=True, inline='always', fastmath=FASTMATH)
+def _own_strand_share(first, end, base, weights, padded, inside, values, window, own):
+    """The own strand's share of ``_gather_gradients`` for particles ``first..end-1``, exactly.
 
     ``own[i]`` = ``A, grad A, grad B`` of the particles of i's strand within ``window``
     indices whose stencils meet i's (``sum_j K_ij q_j`` and its slopes, ``q`` the ``RHO`` and
-    ``SAT_RHO`` channels of ``values``). Strand by strand, in index order: the neighbours'
-    stencils lie next to each other in memory (inside the cell-ordered gather they were cache
-    misses: eq. 1 from the volume took 13.1 against 11.6 ms at 1,000 x 32). Each pair is
-    evaluated once for both particles (``axis_overlap_pair``: ``K`` is symmetric, the slopes
-    are each particle's own), into rows that only this strand's iteration writes.
+    ``SAT_RHO`` channels of ``values``). In index order: the neighbours' stencils lie next to
+    each other in memory (inside the cell-ordered gather they were cache misses: eq. 1 from
+    the volume took 13.1 against 11.6 ms at 1,000 x 32). Each pair is evaluated once for both
+    particles (``axis_overlap_pair``: ``K`` is symmetric, the slopes are each particle's
+    own), into rows that only this strand writes.
     """
-    for s in prange(strand_offset.size):
-        first = strand_offset[s]
-        end = first + strand_count[s]
-        for i in range(first, end):
-            for c in range(7):
-                own[i, c] = 0.0
-        for i in range(first, end):
-            if not inside[i]:
-                continue
-            kx, sx, _ = axis_overlap_pair(base, weights, padded, i, i, 0)
-            ky, sy, _ = axis_overlap_pair(base, weights, padded, i, i, 1)
-            kz, sz, _ = axis_overlap_pair(base, weights, padded, i, i, 2)
-            _add_share(own, i, kx * ky * kz, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, i)
-            cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
-            for j in range(i + 1, min(end, i + window + 1)):
-                if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
-                        or abs(base[j, 2] - cz) > 2 or not inside[j]):
-                    continue                  # the stencils do not meet
-                kx, sx, tx = axis_overlap_pair(base, weights, padded, i, j, 0)
-                ky, sy, ty = axis_overlap_pair(base, weights, padded, i, j, 1)
-                kz, sz, tz = axis_overlap_pair(base, weights, padded, i, j, 2)
-                k = kx * ky * kz
-                _add_share(own, i, k, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, j)
-                _add_share(own, j, k, tx * ky * kz, kx * ty * kz, kx * ky * tz, values, i)
+    for i in range(first, end):
+        for c in range(7):
+            own[i, c] = 0.0
+    for i in range(first, end):
+        if not inside[i]:
+            continue
+        kx, sx, _ = axis_overlap_pair(base, weights, padded, i, i, 0)
+        ky, sy, _ = axis_overlap_pair(base, weights, padded, i, i, 1)
+        kz, sz, _ = axis_overlap_pair(base, weights, padded, i, i, 2)
+        _add_share(own, i, kx * ky * kz, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, i)
+        cx, cy, cz = base[i, 0], base[i, 1], base[i, 2]
+        for j in range(i + 1, min(end, i + window + 1)):
+            if (abs(base[j, 0] - cx) > 2 or abs(base[j, 1] - cy) > 2
+                    or abs(base[j, 2] - cz) > 2 or not inside[j]):
+                continue                  # the stencils do not meet
+            kx, sx, tx = axis_overlap_pair(base, weights, padded, i, j, 0)
+            ky, sy, ty = axis_overlap_pair(base, weights, padded, i, j, 1)
+            kz, sz, tz = axis_overlap_pair(base, weights, padded, i, j, 2)
+            k = kx * ky * kz
+            _add_share(own, i, k, sx * ky * kz, kx * sy * kz, kx * ky * sz, values, j)
+            _add_share(own, j, k, tx * ky * kz, kx * ty * kz, kx * ky * tz, values, i)
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH, error_model='numpy')
-def volume_cohesion(base, weights, inside, field, dims, values, saturation, inv_cell, strength,
-                    s_global, packed, secant, inv_mass, dt, own, push, out):
+def volume_cohesion(strand_offset, strand_count, base, weights, padded, inside, field, dims,
+                    values, saturation, inv_cell, strength, s_global, packed, secant,
+                    inv_mass, dt, window, push, own, out):
     """Eq. 1 from the splatted volume, per particle, as a force or as a displacement.
 
     With the pair mean of the saturations, eq. 1's sum over other strands is ``F_i = k rho_i /
@@ -583,25 +580,26 @@ def volume_cohesion(base, weights, inside, field, dims, values, saturation, inv_
     rho`` (``s_global >= 0``: ``k rho_i S grad A``), ``k = strength``, faded to 0 as ``A /
     rho_i`` (the other strands' hair around i in units of the stencil overlap ``K``) reaches
     ``packed``. The field is gathered with the stencil's weights and their slopes; the
-    particle's own strand's share is taken out exactly (``own_strand_share`` fills ``own``
-    first), as in the density's gather. ``dt == 0``: ``out[i] = F_i``. ``dt > 0``: the
-    implicit diagonal step of ``cohesion_pass`` with a secant stiffness ``K_i = 2 w_i |F_i| /
-    secant`` (the volume cannot see the gap to contact; it is taken as ``secant = R``, so a
-    pull moves a particle at most ``R / 2`` a substep), and with ``push > 0`` the packing
+    particle's own strand's share is taken out exactly (``_own_strand_share`` writes ``own``
+    for the strand first), as in the density's gather. ``dt == 0``: ``out[i] = F_i``. ``dt >
+    0``: the implicit diagonal step of ``cohesion_pass`` with a secant stiffness ``K_i = 2 w_i
+    |F_i| / secant`` (the volume cannot see the gap to contact; it is taken as ``secant = R``,
+    so a pull moves a particle at most ``R / 2`` a substep), and with ``push > 0`` the packing
     pressure: a particle whose other strands' hair exceeds ``packed`` by the fraction ``e``
     moves ``push min(e, 1)`` down its gradient (``collision.packing``: the minimum distance
     from the volume, without contacts).
-    Outside the volume: nothing. Particles are visited in index order, strand after strand:
-    their rows of the per-particle arrays stream, and a strand's next particle reads cells
-    next to its last (in the grid's cell order the rows were cache misses: the pass took
-    0.92x the time in index order at 1,000 x 32).
+    Outside the volume: nothing. Strand by strand, in index order: the own share and the
+    gather of a strand in one iteration (the time of two passes, one parallel region fewer
+    to wait on), and a strand's next particle reads cells next to its last (in the grid's
+    cell order the rows were cache misses: the pass took 0.92x the time in index order).
     """
     dt2 = dt * dt
     ny, nz = dims[1], dims[2]
-    n = inside.size
-    for chunk in prange(CHUNKS):
-        k0, k1 = chunk_range(chunk, n, CHUNKS)
-        for i in range(k0, k1):
+    for s in prange(strand_offset.size):
+        first = strand_offset[s]
+        end = first + strand_count[s]
+        _own_strand_share(first, end, base, weights, padded, inside, values, window, own)
+        for i in range(first, end):
             if not inside[i]:
                 out[i, 0] = 0.0
                 out[i, 1] = 0.0
@@ -684,7 +682,7 @@ class VolumeCohesionPass(_Eq1):
                  s_mean='pair', cell_factor=VOLUME_CELL):
         self.grid = VolumeGrid(state, cell_factor, channels=VOLUME_CHANNELS)
         self.values = np.zeros((state.n, VOLUME_CHANNELS))
-        self.own = np.zeros((state.n, 8))   # own_strand_share (7 used; 8: one cache line)
+        self.own = np.zeros((state.n, 8))   # _own_strand_share (7 used; 8: one cache line)
         self.d0 = state.d0
         super().__init__(state, h, kernel, delta, u_atten, s_mean)
 
@@ -705,9 +703,8 @@ class VolumeCohesionPass(_Eq1):
         g.build(x, n)
         fill_channels(n, rho, state.saturation, self.values)
         g.splat(self.values)
-        own_strand_share(state.strand_offset, state.strand_count, g.base, g.weights, g.padded,
-                         g.inside, self.values, g.stencil_window, self.own)
-        volume_cohesion(g.base, g.weights, g.inside, g.field, g.box_dims,
-                        self.values, state.saturation, g.inv_cell,
-                        scale * self.strength_per_scale, s_global, self.packed, self.big_r,
-                        state.inv_mass, dt, self.own, self.push, out)
+        volume_cohesion(state.strand_offset, state.strand_count, g.base, g.weights, g.padded,
+                        g.inside, g.field, g.box_dims, self.values, state.saturation,
+                        g.inv_cell, scale * self.strength_per_scale, s_global, self.packed,
+                        self.big_r, state.inv_mass, dt, g.stencil_window, self.push, self.own,
+                        out)

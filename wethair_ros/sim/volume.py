@@ -69,95 +69,104 @@ SLABS = 8                    # splat: x slabs, 4 a phase (``slab_bounds``; even,
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside):
-    """Head-frame stencil of every particle: lowest cell ``base`` and 3 x 3 weights.
+def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chunk_lo, chunk_hi):
+    """Lattice stencil of every particle: lowest cell ``base``, 3 x 3 weights, per-chunk box.
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
-    nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the box or not
-    finite: ``inside`` False, nothing splatted. ``padded`` (see ``stencil_overlap``): the
-    weights again between zeros, all zero outside; only entries 3..5 are written, the zeros
-    around them are the buffer's from its allocation (3.5 % off the grid's build).
-    """
-    for i in prange(n):
-        ok = True
-        for a in range(3):
-            local = ((x[i, 0] - trans[0]) * rot[0, a] + (x[i, 1] - trans[1]) * rot[1, a]
-                     + (x[i, 2] - trans[2]) * rot[2, a])
-            u = (local - origin[a]) * inv_cell
-            if u >= 1.0 and u < dims[a] - 1.0:          # False for NaN
-                c = math.floor(u)
-                f = u - c - 0.5
-                base[i, a] = np.int64(c) - 1
-                w0 = 0.5 * (0.5 - f) ** 2
-                w1 = 0.75 - f * f
-                w2 = 0.5 * (0.5 + f) ** 2
-            else:
-                ok = False
-                base[i, a] = 0
-                w0 = w1 = w2 = 0.0
-            weights[i, a, 0] = w0
-            weights[i, a, 1] = w1
-            weights[i, a, 2] = w2
-        inside[i] = ok
-        for a in range(3):                # 0..2 and 6..8 stay 0 (VolumeGrid makes them so)
-            padded[i, a, 3] = weights[i, a, 0]
-            padded[i, a, 4] = weights[i, a, 1]
-            padded[i, a, 5] = weights[i, a, 2]
-
-
-@njit(cache=True, nogil=True, parallel=True)
-def occupied_box(x, n, rot, trans, origin, inv_cell, dims, chunk_lo, chunk_hi, first, size):
-    """The cells of the lattice that the first ``n`` particles can touch: ``first``, ``size``.
-
-    ``origin``, ``inv_cell`` and ``dims`` define the lattice over the reachable box (head
-    frame, as in ``locate``). The box spans the occupied cells plus the stencil's margin,
-    clamped to the lattice, so a particle far away (or not finite) does not grow it beyond
-    the reachable box. ``chunk_lo``, ``chunk_hi`` (chunks, 3) are scratch.
+    nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the lattice or
+    not finite: ``inside`` False, base 0, weights 0. ``weights`` is the view of entries 3..5
+    of ``VolumeGrid.padded`` (see ``stencil_overlap``), whose zeros around them come from
+    its allocation. ``chunk_lo``, ``chunk_hi`` (chunks, 3): the lowest and highest ``base``
+    of the inside particles of each chunk, for ``box_of_chunks`` (a pass of its own over the
+    particles for the occupied box cost 0.2 ms a build at 1,000 x 32).
     """
     chunks = chunk_lo.shape[0]
-    for c in prange(chunks):
-        k0, k1 = chunk_range(c, n, chunks)
-        for a in range(3):
-            chunk_lo[c, a] = dims[a]
-            chunk_hi[c, a] = -1
+    for chunk in prange(chunks):
+        k0, k1 = chunk_range(chunk, n, chunks)
+        lo0, lo1, lo2 = dims[0], dims[1], dims[2]
+        hi0 = hi1 = hi2 = np.int64(-1)
         for i in range(k0, k1):
+            ok = True
             for a in range(3):
                 local = ((x[i, 0] - trans[0]) * rot[0, a] + (x[i, 1] - trans[1]) * rot[1, a]
                          + (x[i, 2] - trans[2]) * rot[2, a])
                 u = (local - origin[a]) * inv_cell
-                if u >= 0.0 and u < dims[a]:              # also False for NaN
-                    cell = np.int64(math.floor(u))
-                    chunk_lo[c, a] = min(chunk_lo[c, a], cell)
-                    chunk_hi[c, a] = max(chunk_hi[c, a], cell)
+                if u >= 1.0 and u < dims[a] - 1.0:          # False for NaN
+                    c = math.floor(u)
+                    f = u - c - 0.5
+                    base[i, a] = np.int64(c) - 1
+                    weights[i, a, 0] = 0.5 * (0.5 - f) ** 2
+                    weights[i, a, 1] = 0.75 - f * f
+                    weights[i, a, 2] = 0.5 * (0.5 + f) ** 2
+                else:
+                    ok = False
+            inside[i] = ok
+            if ok:
+                lo0, hi0 = min(lo0, base[i, 0]), max(hi0, base[i, 0])
+                lo1, hi1 = min(lo1, base[i, 1]), max(hi1, base[i, 1])
+                lo2, hi2 = min(lo2, base[i, 2]), max(hi2, base[i, 2])
+            else:
+                _leave_out(i, base, weights)
+        chunk_lo[chunk, 0], chunk_lo[chunk, 1], chunk_lo[chunk, 2] = lo0, lo1, lo2
+        chunk_hi[chunk, 0], chunk_hi[chunk, 1], chunk_hi[chunk, 2] = hi0, hi1, hi2
+
+
+@njit(cache=True, nogil=True, inline='always')
+def _leave_out(i, base, weights):
+    """Particle ``i`` splats and gathers nothing: base 0, weights 0 (``inside`` is False)."""
     for a in range(3):
-        lo = dims[a]
-        hi = np.int64(-1)
-        for c in range(chunks):
-            lo = min(lo, chunk_lo[c, a])
-            hi = max(hi, chunk_hi[c, a])
-        if hi < lo:                                       # nothing inside: an empty box
-            lo = np.int64(0)
-            hi = np.int64(0)
-        # The stencil needs a cell on either side; one more absorbs the rounding of the
-        # sub-box's origin (a particle on a cell face could fall a hair below the first).
-        first[a] = max(np.int64(0), lo - 2)
-        size[a] = min(dims[a], hi + 4) - first[a]
+        base[i, a] = 0
+        for c in range(3):
+            weights[i, a, c] = 0.0
 
 
 @njit(cache=True, nogil=True)
-def sort_columns(n, base, inside, nx, start, fill, order):
-    """Counting sort of the inside particles by stencil x column, in index order within one.
+def box_of_chunks(chunk_lo, chunk_hi, dims, first, size):
+    """The box of cells the located stencils touch (``first``, ``size``) from ``locate``'s chunks.
 
-    The particles of column ``bx`` are ``order[start[bx]:start[bx + 1]]``: the splat's slabs
-    are runs of them. Within a column, index order keeps a strand's particles together, so
-    consecutive ones read their rows in sequence and write cells next to each other (a sort by
-    (x, y) pencil made the density grid's build about 1.1x slower, and no pass faster).
-    ``start`` (at least nx + 1) and ``fill`` (at least nx) are scratch.
+    A stencil covers its base cell and the 2 after it; inside the lattice by ``locate``'s
+    test. No particle inside: a box of 3 cells a side at the lattice's corner.
     """
+    for a in range(3):
+        lo = dims[a]
+        hi = np.int64(-1)
+        for c in range(chunk_lo.shape[0]):
+            lo = min(lo, chunk_lo[c, a])
+            hi = max(hi, chunk_hi[c, a])
+        if hi < lo:
+            lo = np.int64(0)
+            hi = np.int64(0)
+        first[a] = lo
+        size[a] = min(dims[a], hi + 3) - lo
+
+
+@njit(cache=True, nogil=True)
+def sort_columns(n, base, weights, inside, first, size, clipped, start, fill, order):
+    """Bases into the box at ``first`` of ``size`` cells, and the particles sorted by x column.
+
+    A stencil a ``clipped`` box does not hold (``VolumeGrid._clip_box``) is left out
+    (``inside`` False, weights 0). Counting sort of the inside particles by stencil x column,
+    in index order within one: the particles of column ``bx`` are
+    ``order[start[bx]:start[bx+1]]``, and the splat's slabs are runs of them. Within a column,
+    index order keeps a strand's particles together, so consecutive ones read their rows in
+    sequence and write cells next to each other (a sort by (x, y) pencil made the density
+    grid's build about 1.1x slower, and no pass faster). ``start`` (at least nx + 1) and
+    ``fill`` (at least nx) are scratch.
+    """
+    nx = size[0]
     start[:nx + 1] = 0
+    f0, f1, f2 = first[0], first[1], first[2]
     for i in range(n):
-        if inside[i]:
-            start[base[i, 0] + 1] += 1
+        if not inside[i]:
+            continue
+        b0, b1, b2 = base[i, 0] - f0, base[i, 1] - f1, base[i, 2] - f2
+        base[i, 0], base[i, 1], base[i, 2] = b0, b1, b2
+        if clipped and not (0 <= b0 <= size[0] - 3 and 0 <= b1 <= size[1] - 3
+                            and 0 <= b2 <= size[2] - 3):
+            inside[i] = False
+            _leave_out(i, base, weights)
+        else:
+            start[b0 + 1] += 1
     for c in range(nx):
         start[c + 1] += start[c]
     fill[:nx] = start[:nx]
@@ -377,8 +386,10 @@ class VolumeGrid:
         if self.channels not in (1, 2):
             raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
-        self.weights = np.zeros((n, 3, 3))
-        self.padded = np.zeros((n, 3, 9))   # locate writes 3..5 only
+        # The weights between zeros (``stencil_overlap``): locate writes 3..5, the view
+        # ``weights``; 0..2 and 6..8 stay 0. One copy: a second cost the build 0.1 ms.
+        self.padded = np.zeros((n, 3, 9))
+        self.weights = self.padded[:, :, 3:6]
         self.inside = np.zeros(n, dtype=np.bool_)
         self.order = np.zeros(n, dtype=np.int64)
         self.slabs = np.zeros(SLABS + 1, dtype=np.int64)
@@ -386,7 +397,6 @@ class VolumeGrid:
         self.trans = np.zeros(3)
         self.box_first = np.zeros(3, dtype=np.int64)
         self.box_dims = np.ones(3, dtype=np.int64)
-        self.box_origin = np.zeros(3)
         self._chunk_lo = np.zeros((CHUNKS, 3), dtype=np.int64)
         self._chunk_hi = np.zeros((CHUNKS, 3), dtype=np.int64)
         roots = state.rest_local[state.strand_offset]
@@ -457,7 +467,6 @@ class VolumeGrid:
     def _set_box(self, first, dims):
         self.box_first[:] = first
         self.box_dims[:] = dims
-        self.box_origin[:] = self.origin + self.box_first * self.cell_size
         self.field = self._buffer[:int(np.prod(self.box_dims)) * self.channels]
 
     def set_frame(self, rot, trans):
@@ -466,22 +475,22 @@ class VolumeGrid:
         self.trans[:] = trans
 
     def build(self, x, n=None):
-        """Stencils of the first ``n`` rows of ``x`` and their sort by column.
+        """Stencils of the first ``n`` rows of ``x`` in the box they occupy, sorted by column.
 
         Allocates only when the hair occupies a larger box than ever before (``_reserve``).
         """
         n = x.shape[0] if n is None else int(n)
-        occupied_box(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims,
-                     self._chunk_lo, self._chunk_hi, self.box_first, self.box_dims)
-        cells = int(np.prod(self.box_dims))
-        if cells * self.channels > MAX_CELLS:
+        locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
+               self.weights, self.inside, self._chunk_lo, self._chunk_hi)
+        box_of_chunks(self._chunk_lo, self._chunk_hi, self.dims, self.box_first,
+                      self.box_dims)
+        clipped = int(np.prod(self.box_dims)) * self.channels > MAX_CELLS
+        if clipped:
             self._clip_box()
         self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
-        locate(x, n, self.rot, self.trans, self.box_origin, self.inv_cell, self.box_dims,
-               self.base, self.weights, self.padded, self.inside)
-        sort_columns(n, self.base, self.inside, self.box_dims[0], self.start, self.fill,
-                     self.order)
+        sort_columns(n, self.base, self.weights, self.inside, self.box_first, self.box_dims,
+                     clipped, self.start, self.fill, self.order)
         self.x = x
         self.n = n
 
