@@ -69,16 +69,18 @@ SLABS = 8                    # splat: x slabs, 4 a phase (``slab_bounds``; even,
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chunk_lo, chunk_hi):
+def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside, chunk_lo,
+           chunk_hi):
     """Lattice stencil of every particle: lowest cell ``base``, 3 x 3 weights, per-chunk box.
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
     nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the lattice or
-    not finite: ``inside`` False, base 0, weights 0. ``weights`` is the view of entries 3..5
-    of ``VolumeGrid.padded`` (see ``stencil_overlap``), whose zeros around them come from
-    its allocation. ``chunk_lo``, ``chunk_hi`` (chunks, 3): the lowest and highest ``base``
-    of the inside particles of each chunk, for ``box_of_chunks`` (a pass of its own over the
-    particles for the occupied box cost 0.2 ms a build at 1,000 x 32).
+    not finite: ``inside`` False, base 0, weights 0. ``padded`` (see ``stencil_overlap``): the
+    weights again between zeros; only entries 3..5 are written, the zeros around them are the
+    buffer's from its allocation (3.5 % off the grid's build). ``chunk_lo``, ``chunk_hi``
+    (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
+    ``box_of_chunks`` (a pass of its own over the particles for the occupied box cost 0.2 ms a
+    build at 1,000 x 32).
     """
     chunks = chunk_lo.shape[0]
     for chunk in prange(chunks):
@@ -95,9 +97,15 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chun
                     c = math.floor(u)
                     f = u - c - 0.5
                     base[i, a] = np.int64(c) - 1
-                    weights[i, a, 0] = 0.5 * (0.5 - f) ** 2
-                    weights[i, a, 1] = 0.75 - f * f
-                    weights[i, a, 2] = 0.5 * (0.5 + f) ** 2
+                    w0 = 0.5 * (0.5 - f) ** 2
+                    w1 = 0.75 - f * f
+                    w2 = 0.5 * (0.5 + f) ** 2
+                    weights[i, a, 0] = w0
+                    weights[i, a, 1] = w1
+                    weights[i, a, 2] = w2
+                    padded[i, a, 3] = w0
+                    padded[i, a, 4] = w1
+                    padded[i, a, 5] = w2
                 else:
                     ok = False
             inside[i] = ok
@@ -106,18 +114,19 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chun
                 lo1, hi1 = min(lo1, base[i, 1]), max(hi1, base[i, 1])
                 lo2, hi2 = min(lo2, base[i, 2]), max(hi2, base[i, 2])
             else:
-                _leave_out(i, base, weights)
+                _leave_out(i, base, weights, padded)
         chunk_lo[chunk, 0], chunk_lo[chunk, 1], chunk_lo[chunk, 2] = lo0, lo1, lo2
         chunk_hi[chunk, 0], chunk_hi[chunk, 1], chunk_hi[chunk, 2] = hi0, hi1, hi2
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _leave_out(i, base, weights):
+def _leave_out(i, base, weights, padded):
     """Particle ``i`` splats and gathers nothing: base 0, weights 0 (``inside`` is False)."""
     for a in range(3):
         base[i, a] = 0
         for c in range(3):
             weights[i, a, c] = 0.0
+            padded[i, a, 3 + c] = 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -141,7 +150,7 @@ def box_of_chunks(chunk_lo, chunk_hi, dims, first, size):
 
 
 @njit(cache=True, nogil=True)
-def sort_columns(n, base, weights, inside, first, size, clipped, start, fill, order):
+def sort_columns(n, base, weights, padded, inside, first, size, clipped, start, fill, order):
     """Bases into the box at ``first`` of ``size`` cells, and the particles sorted by x column.
 
     A stencil a ``clipped`` box does not hold (``VolumeGrid._clip_box``) is left out
@@ -164,7 +173,7 @@ def sort_columns(n, base, weights, inside, first, size, clipped, start, fill, or
         if clipped and not (0 <= b0 <= size[0] - 3 and 0 <= b1 <= size[1] - 3
                             and 0 <= b2 <= size[2] - 3):
             inside[i] = False
-            _leave_out(i, base, weights)
+            _leave_out(i, base, weights, padded)
         else:
             start[b0 + 1] += 1
     for c in range(nx):
@@ -386,10 +395,10 @@ class VolumeGrid:
         if self.channels not in (1, 2):
             raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
-        # The weights between zeros (``stencil_overlap``): locate writes 3..5, the view
-        # ``weights``; 0..2 and 6..8 stay 0. One copy: a second cost the build 0.1 ms.
+        self.weights = np.zeros((n, 3, 3))
+        # The weights again between zeros (``stencil_overlap``): locate writes 3..5, 0..2 and
+        # 6..8 stay 0. Kept apart from ``weights``: the splat read a view of it 1.1x slower.
         self.padded = np.zeros((n, 3, 9))
-        self.weights = self.padded[:, :, 3:6]
         self.inside = np.zeros(n, dtype=np.bool_)
         self.order = np.zeros(n, dtype=np.int64)
         self.slabs = np.zeros(SLABS + 1, dtype=np.int64)
@@ -481,7 +490,7 @@ class VolumeGrid:
         """
         n = x.shape[0] if n is None else int(n)
         locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
-               self.weights, self.inside, self._chunk_lo, self._chunk_hi)
+               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi)
         box_of_chunks(self._chunk_lo, self._chunk_hi, self.dims, self.box_first,
                       self.box_dims)
         clipped = int(np.prod(self.box_dims)) * self.channels > MAX_CELLS
@@ -489,8 +498,8 @@ class VolumeGrid:
             self._clip_box()
         self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
-        sort_columns(n, self.base, self.weights, self.inside, self.box_first, self.box_dims,
-                     clipped, self.start, self.fill, self.order)
+        sort_columns(n, self.base, self.weights, self.padded, self.inside, self.box_first,
+                     self.box_dims, clipped, self.start, self.fill, self.order)
         self.x = x
         self.n = n
 
