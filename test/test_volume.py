@@ -140,6 +140,36 @@ def test_splat_matches_plain_loops_on_any_thread_count(shaken, channels):
     assert grid.box_dims[0] < 2 * volume.SLABS            # the bunched hair: narrow slabs
 
 
+def test_build_sorts_by_column_in_index_order_on_any_thread_count(shaken):
+    """The grid's counting sort (each chunk through its own cursors) gives the inside particles
+    by x column, in index order within a column, into the box the stencils touch: the same
+    on 1 and 2 threads."""
+    st = shaken.state
+    grid = volume.VolumeGrid(st, channels=2)
+    grid.set_cell_size(0.4 * shaken.density_pass.h)
+    caller = numba.get_num_threads()
+    results = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            grid.build(st.x, st.n)
+            count = int(grid.inside.sum())
+            results.append((grid.order[:count].copy(), grid.base.copy(),
+                            grid.start[:grid.box_dims[0] + 1].copy()))
+    finally:
+        numba.set_num_threads(caller)
+    order, base, start = results[0]
+    inside = np.flatnonzero(grid.inside)
+    assert inside.size == st.n
+    expected = inside[np.argsort(base[inside, 0], kind='stable')]
+    np.testing.assert_array_equal(order, expected)
+    np.testing.assert_array_equal(start, np.searchsorted(base[expected, 0],
+                                                         np.arange(grid.box_dims[0] + 1)))
+    assert base.min() == 0 and np.all(base.max(axis=0) + 3 == grid.box_dims)   # tight box
+    for a, b in zip(results[0], results[1]):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_translation_with_the_head_frame_changes_nothing(random_state):
     st, h = random_state
     base = volume_fields(st, h)[1]
@@ -203,6 +233,8 @@ def test_hair_spread_beyond_the_grid_s_memory_is_clipped_not_lost(random_state, 
     assert grid.clipped_builds > 0 and int(np.prod(grid.box_dims)) <= cells // 2
     inside = grid.inside[:st.n]
     assert 0 < inside.sum() < st.n                            # some hair left out
+    assert np.all(grid.base[inside] >= 0) and np.all(grid.base[inside] + 3 <= grid.box_dims)
+    assert np.array_equal(np.sort(grid.order[:inside.sum()]), np.flatnonzero(inside))
     assert np.all(np.isfinite(st.density_other)) and np.all(st.density_other[~inside] == 0.0)
     assert np.all(st.density[~inside] >= st.mass[~inside])    # the own strand's term stays
 

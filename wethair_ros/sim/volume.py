@@ -70,7 +70,7 @@ SLABS = 8                    # splat: x slabs, 4 a phase (``slab_bounds``; even,
 
 @njit(cache=True, nogil=True, parallel=True)
 def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside, chunk_lo,
-           chunk_hi):
+           chunk_hi, counts):
     """Lattice stencil of every particle: lowest cell ``base``, 3 x 3 weights, per-chunk box.
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
@@ -80,13 +80,15 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
     buffer's from its allocation (3.5 % off the grid's build). ``chunk_lo``, ``chunk_hi``
     (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
     ``box_of_chunks`` (a pass of its own over the particles for the occupied box cost 0.2 ms a
-    build at 1,000 x 32).
+    build at 1,000 x 32); ``counts`` (chunks, lattice columns): the inside particles of each
+    chunk in each x column, for the sort.
     """
     chunks = chunk_lo.shape[0]
     for chunk in prange(chunks):
         k0, k1 = chunk_range(chunk, n, chunks)
         lo0, lo1, lo2 = dims[0], dims[1], dims[2]
         hi0 = hi1 = hi2 = np.int64(-1)
+        counts[chunk, :] = 0
         for i in range(k0, k1):
             ok = True
             for a in range(3):
@@ -110,6 +112,7 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                     ok = False
             inside[i] = ok
             if ok:
+                counts[chunk, base[i, 0]] += 1
                 lo0, hi0 = min(lo0, base[i, 0]), max(hi0, base[i, 0])
                 lo1, hi1 = min(lo1, base[i, 1]), max(hi1, base[i, 1])
                 lo2, hi2 = min(lo2, base[i, 2]), max(hi2, base[i, 2])
@@ -150,40 +153,68 @@ def box_of_chunks(chunk_lo, chunk_hi, dims, first, size):
 
 
 @njit(cache=True, nogil=True)
-def sort_columns(n, base, weights, padded, inside, first, size, clipped, start, fill, order):
-    """Bases into the box at ``first`` of ``size`` cells, and the particles sorted by x column.
+def leave_out_unheld(n, base, weights, padded, inside, first, size, counts):
+    """Leave out the stencils a clipped box (``VolumeGrid._clip_box``) does not hold.
 
-    A stencil a ``clipped`` box does not hold (``VolumeGrid._clip_box``) is left out
-    (``inside`` False, weights 0). Counting sort of the inside particles by stencil x column,
-    in index order within one: the particles of column ``bx`` are
-    ``order[start[bx]:start[bx+1]]``, and the splat's slabs are runs of them. Within a column,
-    index order keeps a strand's particles together, so consecutive ones read their rows in
-    sequence and write cells next to each other (a sort by (x, y) pencil made the density
-    grid's build about 1.1x slower, and no pass faster). ``start`` (at least nx + 1) and
-    ``fill`` (at least nx) are scratch.
+    ``inside`` False, weights 0, and uncounted from ``counts`` (see ``locate``). Rare: only
+    when the hair spreads past ``MAX_CELLS``.
     """
-    nx = size[0]
-    start[:nx + 1] = 0
-    f0, f1, f2 = first[0], first[1], first[2]
-    for i in range(n):
-        if not inside[i]:
-            continue
-        b0, b1, b2 = base[i, 0] - f0, base[i, 1] - f1, base[i, 2] - f2
-        base[i, 0], base[i, 1], base[i, 2] = b0, b1, b2
-        if clipped and not (0 <= b0 <= size[0] - 3 and 0 <= b1 <= size[1] - 3
-                            and 0 <= b2 <= size[2] - 3):
-            inside[i] = False
-            _leave_out(i, base, weights, padded)
-        else:
-            start[b0 + 1] += 1
+    chunks = counts.shape[0]
+    for chunk in range(chunks):
+        k0, k1 = chunk_range(chunk, n, chunks)
+        for i in range(k0, k1):
+            if not inside[i]:
+                continue
+            held = True
+            for a in range(3):
+                held = held and first[a] <= base[i, a] <= first[a] + size[a] - 3
+            if not held:
+                counts[chunk, base[i, 0]] -= 1
+                inside[i] = False
+                _leave_out(i, base, weights, padded)
+
+
+@njit(cache=True, nogil=True)
+def column_starts(counts, first_column, nx, start, cursor):
+    """Where each x column's particles begin in the sorted order, and each chunk's within it.
+
+    Column ``c`` of the box (lattice column ``first_column + c``) holds ``order[start[c]:
+    start[c + 1]]``: the particles of chunk 0 in it, then chunk 1's, ... (index order, as
+    the chunks are runs of indices). ``cursor[chunk, c]``: where chunk's first one goes.
+    """
+    run = 0
     for c in range(nx):
-        start[c + 1] += start[c]
-    fill[:nx] = start[:nx]
-    for i in range(n):
-        if inside[i]:
-            c = base[i, 0]
-            order[fill[c]] = i
-            fill[c] += 1
+        start[c] = run
+        for chunk in range(counts.shape[0]):
+            cursor[chunk, c] = run
+            run += counts[chunk, first_column + c]
+    start[nx] = run
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def sort_columns(n, base, inside, first, cursor, order):
+    """Bases into the box at ``first``, and the inside particles sorted by x column.
+
+    A counting sort (``column_starts`` made the offsets from ``locate``'s counts), in index
+    order within a column: the particles of column ``bx`` are ``order[start[bx]:start[bx+1]]``,
+    and the splat's slabs are runs of them. Within a column, index order keeps a strand's
+    particles together, so consecutive ones read their rows in sequence and write cells next
+    to each other (a sort by (x, y) pencil made the density grid's build about 1.1x slower,
+    and no pass faster). Each chunk writes through its own cursors: the order is the same on
+    any number of threads (serial, this sort took 0.27 ms a build at 1,000 x 32).
+    """
+    chunks = cursor.shape[0]
+    f0, f1, f2 = first[0], first[1], first[2]
+    for chunk in prange(chunks):
+        k0, k1 = chunk_range(chunk, n, chunks)
+        for i in range(k0, k1):
+            if inside[i]:
+                c = base[i, 0] - f0
+                base[i, 0] = c
+                base[i, 1] -= f1
+                base[i, 2] -= f2
+                order[cursor[chunk, c]] = i
+                cursor[chunk, c] += 1
 
 
 @njit(cache=True, nogil=True)
@@ -438,7 +469,8 @@ class VolumeGrid:
         self.stencil_window = self.strand_window(3.0 * math.sqrt(3.0) * cell)
         self._buffer = np.zeros(0)
         self.start = np.zeros(1, dtype=np.int64)
-        self.fill = np.zeros(0, dtype=np.int64)
+        self._cursor = np.zeros((CHUNKS, 0), dtype=np.int64)
+        self._counts = np.zeros((CHUNKS, int(self.dims[0])), dtype=np.int64)
         self._set_box(np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
 
     def _reserve(self, dims):
@@ -447,10 +479,10 @@ class VolumeGrid:
         if cells * self.channels > self._buffer.size:
             room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
             self._buffer = np.zeros(room * self.channels)
-        if columns > self.fill.size:
+        if columns > self._cursor.shape[1]:
             room = columns + columns // 4
             self.start = np.zeros(room + 1, dtype=np.int64)
-            self.fill = np.zeros(room, dtype=np.int64)
+            self._cursor = np.zeros((CHUNKS, room), dtype=np.int64)
 
     def _clip_box(self):
         """Shrink the occupied box about its centre to ``MAX_CELLS`` values (rare).
@@ -490,16 +522,19 @@ class VolumeGrid:
         """
         n = x.shape[0] if n is None else int(n)
         locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
-               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi)
+               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi,
+               self._counts)
         box_of_chunks(self._chunk_lo, self._chunk_hi, self.dims, self.box_first,
                       self.box_dims)
-        clipped = int(np.prod(self.box_dims)) * self.channels > MAX_CELLS
-        if clipped:
+        if int(np.prod(self.box_dims)) * self.channels > MAX_CELLS:
             self._clip_box()
+            leave_out_unheld(n, self.base, self.weights, self.padded, self.inside,
+                             self.box_first, self.box_dims, self._counts)
         self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
-        sort_columns(n, self.base, self.weights, self.padded, self.inside, self.box_first,
-                     self.box_dims, clipped, self.start, self.fill, self.order)
+        column_starts(self._counts, self.box_first[0], self.box_dims[0], self.start,
+                      self._cursor)
+        sort_columns(n, self.base, self.inside, self.box_first, self._cursor, self.order)
         self.x = x
         self.n = n
 
