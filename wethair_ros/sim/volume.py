@@ -75,7 +75,7 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
     nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the lattice or
-    not finite: ``inside`` False, base 0, weights 0. ``padded`` (see ``stencil_overlap``): the
+    not finite: ``inside`` False, base 0, weights 0. ``padded`` (see ``axis_overlap``): the
     weights again between zeros; only entries 3..5 are written, the zeros around them are the
     buffer's from its allocation (3.5 % off the grid's build). ``chunk_lo``, ``chunk_hi``
     (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
@@ -306,25 +306,22 @@ def spline_slopes(weights, i, a):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def axis_overlap(base, weights, padded, i, j, a):
-    """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)``, and the same with ``w(x_i)``'s slopes.
+def axis_overlap(w0, w1, w2, b, base, padded, j, a):
+    """On axis ``a``: ``sum_c w_c(x_i) w_c(x_j)``, given i's weights ``w`` and base ``b``.
 
-    Returns ``(value, slope)``, the slope per unit cell. Branch-free: ``padded[j, a]`` holds
-    ``j``'s weights at 3..5 between zeros, and the cell offset is clamped to +-3, where the
-    stencils no longer meet.
+    Branch-free: ``padded[j, a]`` holds ``j``'s weights at 3..5 between zeros, and the cell
+    offset is clamped to +-3, where the stencils no longer meet. The caller holds i's
+    weights in locals: read from the arrays, they were reloaded for every ``j`` (the stores
+    of the pair loop may alias them), and the density's gather took 1.1x the time.
     """
-    o = np.uint64(3 - min(3, max(-3, base[j, a] - base[i, a])))
-    p0 = padded[j, a, o]
-    p1 = padded[j, a, o + np.uint64(1)]
-    p2 = padded[j, a, o + np.uint64(2)]
-    d0, d1, d2 = spline_slopes(weights, i, a)
-    return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
-            d0 * p0 + d1 * p1 + d2 * p2)
+    o = np.uint64(3 - min(3, max(-3, base[j, a] - b)))
+    return (w0 * padded[j, a, o] + w1 * padded[j, a, o + np.uint64(1)]
+            + w2 * padded[j, a, o + np.uint64(2)])
 
 
 @njit(cache=True, nogil=True, inline='always')
 def axis_overlap_pair(base, weights, padded, i, j, a):
-    """``axis_overlap`` of ``(i, j)`` and the slope of ``(j, i)``: ``(value, slope_i, slope_j)``.
+    """``axis_overlap`` and the slopes of ``(i, j)`` and ``(j, i)``: ``(value, slope_i, slope_j)``.
 
     The value is symmetric; ``slope_j`` sums ``j``'s slopes against ``i``'s weights, read from
     ``padded[i]`` at the opposite offset. One call serves both particles of a pair.
@@ -342,14 +339,6 @@ def axis_overlap_pair(base, weights, padded, i, j, a):
     e0, e1, e2 = spline_slopes(weights, j, a)
     return (weights[i, a, 0] * p0 + weights[i, a, 1] * p1 + weights[i, a, 2] * p2,
             d0 * p0 + d1 * p1 + d2 * p2, e0 * q0 + e1 * q1 + e2 * q2)
-
-
-@njit(cache=True, nogil=True, inline='always')
-def stencil_overlap(base, weights, padded, i, j):
-    """``K(x_i, x_j) = sum_c w_c(x_i) w_c(x_j)``, separable: a product over the three axes."""
-    return (axis_overlap(base, weights, padded, i, j, 0)[0]
-            * axis_overlap(base, weights, padded, i, j, 1)[0]
-            * axis_overlap(base, weights, padded, i, j, 2)[0])
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -372,14 +361,23 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
             density[i] = 0.0
             density_other[i] = 0.0
         for i in range(first, end):
-            own = mass[i] * stencil_overlap(base, weights, padded, i, i)
+            # K(x_i, x_j) = prod over the axes of axis_overlap; K(x_i, x_i) = prod sum w^2.
+            bx, by, bz = base[i, 0], base[i, 1], base[i, 2]
+            x0, x1, x2 = weights[i, 0, 0], weights[i, 0, 1], weights[i, 0, 2]
+            y0, y1, y2 = weights[i, 1, 0], weights[i, 1, 1], weights[i, 1, 2]
+            z0, z1, z2 = weights[i, 2, 0], weights[i, 2, 1], weights[i, 2, 2]
+            m_i = mass[i]
+            own = m_i * ((x0 * x0 + x1 * x1 + x2 * x2) * (y0 * y0 + y1 * y1 + y2 * y2)
+                         * (z0 * z0 + z1 * z1 + z2 * z2))
             for j in range(np.uint64(i + 1), np.uint64(min(end, i + grid_window + 1))):
-                if (abs(base[j, 0] - base[i, 0]) > 2 or abs(base[j, 1] - base[i, 1]) > 2
-                        or abs(base[j, 2] - base[i, 2]) > 2):
+                if (abs(base[j, 0] - bx) > 2 or abs(base[j, 1] - by) > 2
+                        or abs(base[j, 2] - bz) > 2):
                     continue                         # the stencils do not meet
-                k = stencil_overlap(base, weights, padded, i, j)
+                k = (axis_overlap(x0, x1, x2, bx, base, padded, j, 0)
+                     * axis_overlap(y0, y1, y2, by, base, padded, j, 1)
+                     * axis_overlap(z0, z1, z2, bz, base, padded, j, 2))
                 own += mass[j] * k
-                density_other[j] += mass[i] * k
+                density_other[j] += m_i * k
             density_other[i] += own
             rho = mass[i]                            # W(0) = 1
             for j in range(np.uint64(i + 1), np.uint64(min(end, i + own_window + 1))):
@@ -427,7 +425,7 @@ class VolumeGrid:
             raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
         self.weights = np.zeros((n, 3, 3))
-        # The weights again between zeros (``stencil_overlap``): locate writes 3..5, 0..2 and
+        # The weights again between zeros (``axis_overlap``): locate writes 3..5, 0..2 and
         # 6..8 stay 0. Kept apart from ``weights``: the splat read a view of it 1.1x slower.
         self.padded = np.zeros((n, 3, 9))
         self.inside = np.zeros(n, dtype=np.bool_)
