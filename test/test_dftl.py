@@ -172,12 +172,12 @@ def kernel_inputs(seed=1, strands=40, m=12):
     return sim, m, x, v, force, mass, stiffness, damping, rot, trans, rot_prev, trans_prev, axes
 
 
+@pytest.mark.parametrize('dt', [1.0 / 240.0, 1.0 / 60.0])   # 1/60: no power in the bend
 @pytest.mark.parametrize('collide', [True, False])
-def test_kernels_match_numpy_reference(collide):
+def test_kernels_match_numpy_reference(collide, dt):
     sim, m, x, v, force, mass, stiff, damp, rot, trans, rot_prev, trans_prev, axes = \
         kernel_inputs()
     st = sim.state
-    dt = 1.0 / 240.0
     p = np.empty_like(x)
     v_nb = v.copy()
     keep, bend = np.empty(st.n), np.empty(st.n)

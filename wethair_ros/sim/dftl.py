@@ -82,7 +82,9 @@ def substep_factors(stiffness, damping, dt, keep, bend):
     np.multiply(damping, -dt, out=keep)
     np.exp(keep, out=keep)
     np.subtract(1.0, stiffness, out=bend)
-    np.power(bend, dt / STIFFNESS_DT_REF, out=bend)
+    exponent = dt / STIFFNESS_DT_REF
+    if exponent != 1.0:            # x^1 is x: substeps of 1/60 s skip the power (0.1 ms)
+        np.power(bend, exponent, out=bend)
     np.subtract(1.0, bend, out=bend)
 
 
