@@ -111,6 +111,7 @@ def test_a_slow_scene_nods_at_the_true_frequency(context, monkeypatch):
     print(f'tips from rest: {1e3 * light:.1f} mm at 30 steps/s, {1e3 * slow:.1f} mm at 3')
     assert 0.4 * light <= slow <= 1.5 * light
     assert light_diag['sim_time_ratio'] == pytest.approx(1.0, abs=0.03)
+    assert light_diag['publish_ms'] > 0.0            # the time the messages took, per step
     # Each slow step simulates max_step (0.1 s) of its 0.33 s: behind the wall clock, reported.
     assert slow_diag['sim_time_ratio'] == pytest.approx(0.3, abs=0.03)
 

@@ -89,8 +89,9 @@ RENDER_MARKERS = Endpoint(
 DIAGNOSTICS = Endpoint(
     '/diagnostics', 'publication', 'diagnostic_msgs/msg/DiagnosticArray', QUEUED,
     'every diagnostics.period (1 s), also during a longer step; status name `<node\'s full '
-    'name>: wet hair simulation`: step time per stage, rate, simulated time per wall second, '
-    'particle and refined counts, rejected inputs, strand resets, mean saturation, drips')
+    'name>: wet hair simulation`: step time per stage, publishing time per step, rate, '
+    'simulated time per wall second, particle and refined counts, rejected inputs, strand '
+    'resets, mean saturation, drips')
 RESET = Endpoint(
     '~/reset', 'service', 'std_srvs/srv/Trigger', SERVICES,
     'strands back to the rest pose at the current head pose')

@@ -445,7 +445,10 @@ class WetHairNode(Node):
             self._window['step_ms'] += self.sim.step_ms
             self._window['simulated'] += dt
             self._window['substeps'] += substeps
+        published = time.perf_counter()
         self._publish(self.sim.steps)
+        with self._lock:
+            self._window['publish_ms'] += (time.perf_counter() - published) * 1e3
         self._measure_substep(time.perf_counter() - started, substeps)
 
     def _affordable_substeps(self):
@@ -596,6 +599,7 @@ class WetHairNode(Node):
             status.level, status.message = DiagnosticStatus.OK, 'running'
         self._faults_reported = faults
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': rate_hz,
+                  'publish_ms': w['publish_ms'] / w['steps'] if w['steps'] else 0.0,
                   'sim_time_ratio': ratio,
                   'substeps_per_step': w['substeps'] / w['steps'] if w['steps'] else 0.0,
                   'threads': self.sim.threads,
@@ -641,7 +645,8 @@ class WetHairNode(Node):
 
 def new_window():
     """Counters of one diagnostics period."""
-    return {'steps': 0, 'step_ms': 0.0, 'simulated': 0.0, 'substeps': 0, 't0': time.monotonic()}
+    return {'steps': 0, 'step_ms': 0.0, 'publish_ms': 0.0, 'simulated': 0.0, 'substeps': 0,
+            't0': time.monotonic()}
 
 
 def _allowed(param):
