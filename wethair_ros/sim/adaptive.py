@@ -119,13 +119,14 @@ def _corner_particles(angle, step, kmax):
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _bent_past(sin_theta, cos_theta, cos_limit, sin_limit):
-    """``atan2(sin_theta, cos_theta) >= limit`` for a limit in [0, 180] degrees, without atan2.
+def _bent_past(cross, dot, cos_limit, sin_limit):
+    """``atan2(cross, dot) >= limit`` for a limit in [0, 180] degrees, without atan2.
 
-    ``(cos_theta, sin_theta)`` (any positive scale, ``sin_theta >= 0``) lies at or past the
-    limit's direction: their cross product is not negative.
+    ``cross >= 0`` and ``dot`` are the corner's ``|a x b|`` and ``a . b``: the direction
+    ``(dot, cross)`` lies at or past the limit's ``(cos, sin)`` when their cross product is
+    not negative.
     """
-    return cos_limit * sin_theta - sin_limit * cos_theta >= 0.0
+    return cos_limit * cross - sin_limit * dot >= 0.0
 
 
 @njit(cache=True, nogil=True, parallel=True)
