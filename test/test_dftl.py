@@ -181,7 +181,7 @@ def test_kernels_match_numpy_reference(collide, dt):
     p = np.empty_like(x)
     v_nb = v.copy()
     keep, bend = np.empty(st.n), np.empty(st.n)
-    dftl.substep_factors(stiff, damp, dt, keep, bend)
+    dftl.substep_factors(stiff, np.ones(st.n), damp, 1.0, dt, keep, bend)
     dftl.predict(x, v_nb, p, force, mass, st.rest_local, bend, keep,
                  dftl.internal_friction(30.0, dt), st.strand_offset, st.strand_count, rot,
                  trans, dt, 9.81)
@@ -210,6 +210,24 @@ def test_kernels_match_numpy_reference(collide, dt):
                                                     rot_prev, trans_prev, axes, dt, 0.9, 0.3)
     np.testing.assert_allclose(x_nb, x_ref, rtol=0, atol=1e-9)
     np.testing.assert_allclose(v_out, v_ref, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize('dt', [1.0 / 240.0, 1.0 / 60.0])
+def test_substep_factors_follow_the_wet_stiffness_and_damping(dt):
+    rng = np.random.default_rng(3)
+    n = 1001
+    profile = rng.uniform(0.0, 0.9, n)
+    stiffness_scale = rng.uniform(1.0, 1.7, n)     # soaked hair is stiffer...
+    damping_scale = rng.uniform(1.0, 2.5, n)       # ...and more damped
+    keep, bend = np.empty(n), np.empty(n)
+    dftl.substep_factors(profile, stiffness_scale, damping_scale, 2.0, dt, keep, bend)
+    stiffness = np.minimum(profile * stiffness_scale, 0.999)
+    np.testing.assert_allclose(keep, np.exp(-2.0 * damping_scale * dt), rtol=1e-14)
+    np.testing.assert_allclose(bend, 1.0 - (1.0 - stiffness) ** (dt * 60.0), rtol=1e-12,
+                               atol=1e-15)
+    assert (profile * stiffness_scale > 1.0).any()   # the cap is exercised:
+    assert bend.max() < 1.0                          # never rigid in one substep
+    assert np.all((keep > 0.0) & (keep <= 1.0))
 
 
 def test_depenetration_gives_no_outward_kick():

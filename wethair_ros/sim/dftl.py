@@ -21,11 +21,15 @@ Each kernel has a NumPy reference below it (``*_reference``) vectorised across s
 assumes all strands have the same particle count (every groom here does).
 """
 
+import math
+
 import numpy as np
 from numba import njit, prange
 
 STIFFNESS_DT_REF = 1.0 / 60.0   # stiffness values are "fraction per 1/60 s"
 COLLISION_ITERATIONS = 8
+# A stiffness of 1 would turn a segment fully to its rest direction in one substep: rigid.
+MAX_STIFFNESS = 0.999
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -72,20 +76,21 @@ def _slide_onto_surface(a0, a1, a2, l0, l1, l2, r, length):
     return c0 + k * w0, c1 + k * w1, c2 + k * w2
 
 
-def substep_factors(stiffness, damping, dt, keep, bend):
-    """Per-particle factors of a substep of ``dt``, into ``keep`` and ``bend``.
+@njit(cache=True, nogil=True, parallel=True)
+def substep_factors(stiffness_profile, stiffness_scale, damping_scale, damping, dt, keep, bend):
+    """Per-particle factors of a substep of ``dt``, into ``keep`` and ``bend``, in one pass.
 
-    ``keep = exp(-damping dt)``: the velocity left after air damping. ``bend = 1 - (1 -
+    Wet hair is stiffer and more damped (docs/method.md §4): the stiffness is ``min(profile
+    scale, MAX_STIFFNESS)`` (a fraction per 1/60 s), the damping ``damping damping_scale``
+    (1/s). ``keep = exp(-damping dt)``: the velocity left after air damping. ``bend = 1 - (1 -
     stiffness)^(dt / STIFFNESS_DT_REF)``: the fraction of the way to the rest direction the
-    bending spring moves a particle (stiffness is a fraction per 1/60 s).
+    bending spring moves a particle.
     """
-    np.multiply(damping, -dt, out=keep)
-    np.exp(keep, out=keep)
-    np.subtract(1.0, stiffness, out=bend)
     exponent = dt / STIFFNESS_DT_REF
-    if exponent != 1.0:            # x^1 is x: substeps of 1/60 s skip the power (0.1 ms)
-        np.power(bend, exponent, out=bend)
-    np.subtract(1.0, bend, out=bend)
+    for i in prange(keep.size):
+        keep[i] = math.exp(-damping * damping_scale[i] * dt)
+        soft = 1.0 - min(stiffness_profile[i] * stiffness_scale[i], MAX_STIFFNESS)
+        bend[i] = 1.0 - (soft if exponent == 1.0 else soft ** exponent)   # x^1 is x
 
 
 def internal_friction(rate, dt):

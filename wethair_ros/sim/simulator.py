@@ -81,8 +81,6 @@ class HairSimulator:
                          pose=self.state.head_pose)
         n, s = self.state.n, self.state.n_strands
         self._stiffness_profile = np.empty(n)
-        self._stiffness = np.empty(n)
-        self._damping = np.empty(n)
         self._keep = np.empty(n)
         self._bend = np.empty(n)
         self._bad = np.zeros(s, dtype=np.bool_)
@@ -318,10 +316,9 @@ class HairSimulator:
         separate = c.collision.strands and not packing
         self.stage_ms['cohesion'] = 0.0
         # Wet hair is stiffer and more damped (docs/method.md §4), smoothly with saturation.
-        np.multiply(self._stiffness_profile, self.water.stiffness_scale, out=self._stiffness)
-        np.minimum(self._stiffness, 0.999, out=self._stiffness)
-        np.multiply(self.water.damping_scale, c.dynamics.damping, out=self._damping)
-        dftl.substep_factors(self._stiffness, self._damping, h, self._keep, self._bend)
+        dftl.substep_factors(self._stiffness_profile, self.water.stiffness_scale,
+                             self.water.damping_scale, c.dynamics.damping, h, self._keep,
+                             self._bend)
         follow = dftl.internal_friction(c.dynamics.internal_friction, h)
         # The liquid bridges' drag: in eq. 1's pair loop (pairs), else over the contacts.
         bridges = (c.cohesion.drag * h * BRIDGE_GAIN

@@ -216,11 +216,13 @@ class BaselinePipeline:
         """DFTL substeps, with strand separation between predict and follow-the-leader."""
         sim, p = self.sim, self.sim.params
         substeps = p['substeps']
+        # The NumPy reference takes the stiffness and damping, the kernels their factors.
         np.multiply(sim._stiffness_profile, sim.water.stiffness_scale, out=self._stiffness)
-        np.minimum(self._stiffness, 0.999, out=self._stiffness)
+        np.minimum(self._stiffness, dftl.MAX_STIFFNESS, out=self._stiffness)
         np.multiply(sim.water.damping_scale, p['dynamics.damping'], out=self._damping)
-        dftl.substep_factors(self._stiffness, self._damping, dt / substeps, self._keep,
-                             self._bend)
+        dftl.substep_factors(sim._stiffness_profile, sim.water.stiffness_scale,
+                             sim.water.damping_scale, p['dynamics.damping'], dt / substeps,
+                             self._keep, self._bend)
         self.stage_ms['cohesion'] = 0.0
         for poses in sim.head.substep_poses(substeps):
             self.substep(poses, dt / substeps, bool(p['collision.strands']))
