@@ -12,6 +12,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 import warnings
 
 import numba
@@ -561,6 +562,30 @@ def test_a_non_finite_output_is_never_published(context):
         assert all(cloud_is_finite(pts) for pts in listener.clouds)
     finally:
         listener.node.destroy_node()
+        node.destroy_node()
+
+
+def test_messages_are_built_only_while_someone_subscribes(context, monkeypatch):
+    built = collections.Counter()
+    for name in ('build_point_cloud', 'build_marker_array_serialized'):
+        def counting(*args, _build=getattr(node_module, name), _name=name, **kwargs):
+            built[_name] += 1
+            return _build(*args, **kwargs)
+        monkeypatch.setattr(node_module, name, counting)
+    node = make_node(context, **{'markers.decimation': 1})
+    nobody = types.SimpleNamespace(node=rclpy.create_node('nobody', context=context))
+    listener = None
+    try:
+        assert spin_node(node, nobody, until=lambda: node.sim.steps >= 20)
+        assert not built                      # 20 steps, no subscriber: nothing built
+        listener = Listener(context)          # hair/points only
+        assert spin_node(node, listener, until=lambda: len(listener.clouds) >= 3)
+        assert built['build_point_cloud'] >= 3
+        assert built['build_marker_array_serialized'] == 0    # still nobody on hair/markers
+    finally:
+        nobody.node.destroy_node()
+        if listener is not None:
+            listener.node.destroy_node()
         node.destroy_node()
 
 

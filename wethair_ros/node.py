@@ -511,8 +511,12 @@ class WetHairNode(Node):
             self.unpublished_non_finite += 1     # the fault guard should make this impossible
             self._warn('unpublished', 'non-finite particle state: nothing published this step')
             return
+        # A topic nobody subscribes to costs nothing: its message is not built (the markers
+        # ~0.9 ms every second step at 1,000 x 32; every topic is volatile, so a subscriber
+        # that comes later misses nothing it would have had).
         render_markers = bool(c['render.markers_decimation']
-                              and step % c['render.markers_decimation'] == 0)
+                              and step % c['render.markers_decimation'] == 0
+                              and self.render_markers_pub.get_subscription_count())
         # Render strands only for a step that draws them: building them costs ~1 ms a step.
         render = (self.sim.render_output if render_markers or self.rerun.wants_render
                   else None)
@@ -524,10 +528,12 @@ class WetHairNode(Node):
                                  self.sim.stats(), render)
         stamp = self.get_clock().now().to_msg()
         frame = c['frame_id']
-        if c['points.decimation'] and step % c['points.decimation'] == 0:
+        if (c['points.decimation'] and step % c['points.decimation'] == 0
+                and self.points_pub.get_subscription_count()):
             self.points_pub.publish(build_point_cloud(out, stamp, frame))
             self._first_published()
-        if c['markers.decimation'] and step % c['markers.decimation'] == 0:
+        if (c['markers.decimation'] and step % c['markers.decimation'] == 0
+                and self.markers_pub.get_subscription_count()):
             head = HeadShape(self.sim.head.position, self.sim.head.quaternion,
                              self.sim.head.semi_axes)
             # Serialised with numpy: a MarkerArray object of 30k+ Points costs ~100 ms to
