@@ -103,8 +103,9 @@ def _absorb_and_dry(s0, target, absorb, dry, h, decay, relax):
             return s, s0 - s
     rate = absorb + dry
     if rate > 0.0:
-        s_eq = absorb * target / rate
-        integral = s_eq * rest + (s - s_eq) * relax / rate    # of S over the rest of the step
+        inv_rate = 1.0 / rate
+        s_eq = absorb * target * inv_rate
+        integral = s_eq * rest + (s - s_eq) * relax * inv_rate   # of S over the rest of the step
         evaporated += dry * integral
         s = s + (s_eq - s) * relax
     return s, evaporated
@@ -175,14 +176,17 @@ def _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow):
 
 
 @njit(cache=True, nogil=True)
-def _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first, tip, h,
+def _transport_euler(sat, inv_capacity, cond_diff, cond_grav, slope, flux, first, tip, h,
                      diffusion, gravity_flow):
-    """One explicit step of the segment fluxes of a strand (conservative: -q at i, +q at i+1)."""
+    """One explicit step of the segment fluxes of a strand (conservative: -q at i, +q at i+1).
+
+    ``inv_capacity = 1 / C`` (kg^-1): a product where a division cost 4 of them a particle.
+    """
     for i in range(first, tip):
         flux[i] = h * _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow)
     for i in range(first, tip):
-        sat[i] -= flux[i] / water_capacity[i]
-        sat[i + 1] += flux[i] / water_capacity[i + 1]
+        sat[i] -= flux[i] * inv_capacity[i]
+        sat[i + 1] += flux[i] * inv_capacity[i + 1]
 
 
 @njit(cache=True, nogil=True)
@@ -201,10 +205,10 @@ def _clamp_strand(sat, water_capacity, first, end):
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, profile, strand_offset,
-                       strand_count, mass_dry, mass, stiffness_scale, damping_scale, target,
-                       slope, flux, sat_start, drip_pending, strand_water, strand_drops,
-                       target_wetness, h, n_sub, absorb, dry,
+def _saturation_kernel(sat, water_capacity, inv_capacity, cond_diff, cond_grav, x, profile,
+                       strand_offset, strand_count, mass_dry, mass, stiffness_scale,
+                       damping_scale, target, slope, flux, sat_start, drip_pending,
+                       strand_water, strand_drops, target_wetness, h, n_sub, absorb, dry,
                        diffusion, gravity_flow, capacity, mass_gain, stiffness_gain,
                        damping_gain, drop_mass):
     for s in prange(strand_offset.shape[0]):
@@ -225,9 +229,9 @@ def _saturation_kernel(sat, water_capacity, cond_diff, cond_grav, x, profile, st
             evaporated += lost
             for i in range(first, end):
                 sat_start[i] = sat[i]
-            _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first,
+            _transport_euler(sat, inv_capacity, cond_diff, cond_grav, slope, flux, first,
                              tip, h, diffusion, gravity_flow)
-            _transport_euler(sat, water_capacity, cond_diff, cond_grav, slope, flux, first,
+            _transport_euler(sat, inv_capacity, cond_diff, cond_grav, slope, flux, first,
                              tip, h, diffusion, gravity_flow)
             for i in range(first, end):
                 sat[i] = 0.5 * (sat_start[i] + sat[i])      # SSP-RK2 (Heun)
@@ -282,6 +286,8 @@ class SaturationPass:
         segment[:-1][has_next[:-1]] = state.rest_length[1:][has_next[:-1]]
         share = 0.5 * (state.rest_length + segment)
         self.water_capacity = self.water_per_metre * share              # C_i, kg at S = 1
+        self.inv_capacity = np.divide(1.0, self.water_capacity,
+                                      out=np.zeros(n), where=self.water_capacity > 0.0)
         self.cond_diff = np.where(has_next, self.water_per_metre * d0 * d0
                                   / np.maximum(segment, MIN_SEGMENT * d0), 0.0)
         self.cond_grav = np.where(has_next, self.water_per_metre * d0, 0.0)
@@ -352,8 +358,9 @@ class SaturationPass:
         n_sub = self.transport_substeps(dt, rates)
         self.substeps = n_sub
         _saturation_kernel(
-            state.saturation, self.water_capacity, self.cond_diff, self.cond_grav, state.x,
-            self.target_profile(state, rates.tip_exponent), state.strand_offset,
+            state.saturation, self.water_capacity, self.inv_capacity, self.cond_diff,
+            self.cond_grav, state.x, self.target_profile(state, rates.tip_exponent),
+            state.strand_offset,
             state.strand_count, state.mass_dry, state.mass,
             self.stiffness_scale, self.damping_scale, self._target, self._slope, self._flux,
             self._sat_start, self._drip_pending, self._strand_water, self._strand_drops,
