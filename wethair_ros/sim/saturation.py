@@ -180,7 +180,7 @@ def _transport_euler(sat, inv_capacity, cond_diff, cond_grav, slope, flux, first
                      diffusion, gravity_flow):
     """One explicit step of the segment fluxes of a strand (conservative: -q at i, +q at i+1).
 
-    ``inv_capacity = 1 / C`` (kg^-1): a product where a division cost 4 of them a particle.
+    ``inv_capacity = 1 / C`` (1/kg): products instead of divisions, four a particle a step.
     """
     for i in range(first, tip):
         flux[i] = h * _segment_flux(sat, slope, cond_diff, cond_grav, i, diffusion, gravity_flow)
