@@ -134,7 +134,6 @@ class WetHairNode(Node):
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
         self.total_step_ms = 0.0
-        self.first_publish_time = None
         self.start_time = time.monotonic()
         # The recording last: nothing after it can fail the start, so a start that fails
         # leaves an earlier recording as it was, and destroy_node closes any that opened.
@@ -531,7 +530,6 @@ class WetHairNode(Node):
         if (c['points.decimation'] and step % c['points.decimation'] == 0
                 and self.points_pub.get_subscription_count()):
             self.points_pub.publish(build_point_cloud(out, stamp, frame))
-            self._first_published()
         if (c['markers.decimation'] and step % c['markers.decimation'] == 0
                 and self.markers_pub.get_subscription_count()):
             head = HeadShape(self.sim.head.position, self.sim.head.quaternion,
@@ -543,7 +541,6 @@ class WetHairNode(Node):
                 previous_count=self._previous_markers, lifetime=self._marker_lifetime()))
             self._previous_markers = marker_count(self.sim.state.n_strands,
                                                   c['markers.max_strands'])
-            self._first_published()
         if render is not None and render_markers:
             self.render_markers_pub.publish(build_marker_array_serialized(
                 render, stamp, frame, max_strands=c['render.markers_max_strands'],
@@ -564,10 +561,6 @@ class WetHairNode(Node):
         if len(self._marker_times) == 2:
             period = max(period, self._marker_times[1] - self._marker_times[0])
         return max(MARKER_LIFETIME_MIN, MARKER_LIFETIME_PERIODS * period)
-
-    def _first_published(self):
-        if self.first_publish_time is None:
-            self.first_publish_time = time.monotonic()
 
     @_quiet_at_shutdown
     def _publish_diagnostics(self):
