@@ -327,3 +327,14 @@ def test_node_set_reads_the_node_s_parameters_and_refuses_bad_ones():
     for bad in ('collision.packing=yes', 'interactions=grid', 'no_such.name=1', 'rate_hz'):
         with pytest.raises(SystemExit):
             bench.parse_args(['--node-set', bad])
+
+
+def test_cpu_model_names_the_generation_of_the_first_processor(tmp_path):
+    info = tmp_path / 'cpuinfo'
+    block = 'processor\t: {n}\nvendor_id\t: AuthenticAMD\ncpu family\t: {f}\nmodel\t\t: 2\n' \
+            'model name\t: AMD EPYC\nflags\t\t: fpu sse2\n\n'
+    info.write_text(block.format(n=0, f=26) + block.format(n=1, f=25))
+    assert bench.cpu_model(str(info)) == 'AMD EPYC (family 26, model 2)'
+    info.write_text('processor\t: 0\nmodel name\t: Some CPU\n\n')
+    assert bench.cpu_model(str(info)) == 'Some CPU'
+    assert bench.cpu_model(str(tmp_path / 'absent')) == ''

@@ -954,16 +954,27 @@ def markdown(report):
     return '\n'.join(lines)
 
 
-def cpu_model():
-    """The CPU's model name ('' where /proc/cpuinfo does not say)."""
+def cpu_model(cpuinfo='/proc/cpuinfo'):
+    """The CPU's model name with its family and model numbers ('' where ``cpuinfo`` says none).
+
+    The numbers tell CPU generations apart where the name does not: these machines report
+    'AMD EPYC' for every generation, 1.8-2x apart on the same step.
+    """
+    fields = {}
     try:
-        with open('/proc/cpuinfo') as f:
+        with open(cpuinfo) as f:
             for line in f:
-                if line.startswith('model name'):
-                    return line.split(':', 1)[1].strip()
+                key, _, value = line.partition(':')
+                key = key.strip()
+                if not key:
+                    break                       # the first processor's block ends
+                fields.setdefault(key, value.strip())
     except OSError:
-        pass
-    return ''
+        return ''
+    name = fields.get('model name', '')
+    numbers = ', '.join(f'{label} {fields[key]}' for key, label in
+                        (('cpu family', 'family'), ('model', 'model')) if key in fields)
+    return f'{name} ({numbers})' if name and numbers else name
 
 
 def _machine():
