@@ -141,8 +141,34 @@ def test_scaling_table_explains_the_pair_work():
     report = {'command': 'c', 'quick': False, 'load_start': '0', 'load_end': '0',
               'machine': {'summary': 'm', 'cpu': 'cpu', 'cores': 2, 'numba_threads': 2},
               'wall_s': 1.0, 'scenes': [], 'scaling': {'b / a': 6.9},
-              'scaling_work': {'b / a': work}}
-    assert '| b / a | 6.90 | 4.00 | 1.75 | 7.00 |' in bench.markdown(report)
+              'scaling_spread': {'b / a': [6.5, 7.2]}, 'scaling_separate': {'b / a': 7.4},
+              'scaling_work': {'b / a': work}, 'scaling_rounds': 8}
+    text = bench.markdown(report)
+    assert '| b / a | 6.90 [6.50-7.20] | 7.40 | 4.00 | 1.75 | 7.00 |' in text
+    assert 'side by side: 8 rounds' in text
+
+
+def test_scaling_ratios_are_timed_side_by_side(monkeypatch):
+    settings = bench.Settings(True, bench.parse_args(['--quick']))
+    kept, scenes = {}, []
+    for name in ('two_strands', 'scalp_100x16'):
+        params, kind = bench.QUICK_SCENES[name]
+        sim, motion = HairSimulator(params), bench.make_motion(kind)
+        bench.advance(sim, motion, 3)
+        kept[name] = (sim, motion)
+        scenes.append({'name': name, 'step_ms_median': 1.0, 'guides': sim.state.n,
+                       'eq3_neighbours_per_particle': 1.0})
+    monkeypatch.setattr(bench, 'SCALING', (('scalp_100x16', 'two_strands'),))
+    steps_before = {name: sim.steps for name, (sim, _) in kept.items()}
+    out = bench.scaling_ratios({'scenes': scenes}, kept, settings)
+    key = 'scalp_100x16 / two_strands'
+    lo, hi = out['scaling_spread'][key]
+    # 1,600 guides against 18: each round's block of the bigger scene takes longer.
+    assert lo <= out['scaling'][key] <= hi and lo > 1.0
+    assert out['scaling_separate'][key] == 1.0 and out['scaling_rounds'] == 3
+    assert out['scaling_work'][key]['particles'] == pytest.approx(1600 / 18)
+    for name, (sim, _) in kept.items():   # every round stepped both scenes
+        assert sim.steps - steps_before[name] >= 3 * bench.MIN_TIMED_STEPS
 
 
 def test_command_line_picks_scenes():

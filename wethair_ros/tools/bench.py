@@ -132,6 +132,8 @@ class Settings:
         self.steps = args.steps if args.steps is not None else (10 if q else 300)
         self.scene_seconds = 4.0 if q else 25.0
         self.message_reps = 3 if q else 40
+        self.ratio_rounds = 3 if q else 8           # side-by-side blocks of a scaling ratio
+        self.ratio_block_seconds = 0.2 if q else 1.5
         self.reference_reps = 1 if q else 3
         self.baseline_warmup = {'numpy': 1, 'naive_numba': 1 if q else 2}   # >= 1
         self.baseline_steps = {'numpy': 2 if q else 10, 'naive_numba': 3 if q else 60}
@@ -294,8 +296,8 @@ def time_messages(sim, motion, settings, tmpdir):
 # One scene
 # ------------------------------------------------------------------------------------------
 
-def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
-    """Time one scene; returns its JSON record."""
+def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True, keep=None):
+    """Time one scene; returns its JSON record. ``keep``: a dict that gets (sim, motion)."""
     motion = make_motion(motion_kind)
     sim = HairSimulator(params)
     st = sim.state
@@ -336,7 +338,45 @@ def run_scene(name, params, motion_kind, settings, tmpdir, with_baselines=True):
     record['message_bytes'] = sizes
     if with_baselines:
         record.update(run_baselines(name, start, st_med, med, motion, settings))
+    if keep is not None:
+        keep[name] = (sim, motion)
     return record
+
+
+def side_by_side(big, small, settings):
+    """``big``'s step time over ``small``'s, timed in alternating blocks in this process.
+
+    ``big``, ``small``: warm (simulator, motion) pairs. Each round times a block of each,
+    one right after the other (``settings.ratio_block_seconds``, at least
+    ``MIN_TIMED_STEPS`` steps); a round's ratio is of its two block medians, so a drift of
+    the machine's speed over minutes (the scenes' own rows are minutes apart) slows both
+    alike. Returns (median, p10, p90) of the rounds' ratios.
+    """
+    ratios = []
+    for _ in range(settings.ratio_rounds):
+        medians = []
+        for sim, motion in (big, small):
+            totals, _ = timed_steps(sim, motion, settings.steps, settings.ratio_block_seconds)
+            medians.append(float(np.median(totals)))
+        ratios.append(medians[0] / medians[1])
+    return spread(ratios)
+
+
+def scaling_ratios(report, kept, settings):
+    """The ``SCALING`` ratios of the scenes in ``kept``, side by side and of the rows."""
+    by_name = {s['name']: s for s in report['scenes']}
+    ratio, spreads, separate, work = {}, {}, {}, {}
+    for a, b in SCALING:
+        if a not in kept or b not in kept:
+            continue
+        key = f'{a} / {b}'
+        _log(f'[scaling] {key}: {settings.ratio_rounds} rounds side by side')
+        ratio[key], p10, p90 = side_by_side(kept[a], kept[b], settings)
+        spreads[key] = [p10, p90]
+        separate[key] = by_name[a]['step_ms_median'] / by_name[b]['step_ms_median']
+        work[key] = work_ratios(by_name[a], by_name[b])
+    return {'scaling': ratio, 'scaling_spread': spreads, 'scaling_separate': separate,
+            'scaling_work': work, 'scaling_rounds': settings.ratio_rounds}
 
 
 def work_ratios(big, small):
@@ -886,18 +926,29 @@ def markdown(report):
                 f"{d['naive_numba']['max_position_difference_m']:.0e} |")
     if report.get('scaling'):
         lines += _section(report, 'Scaling')
-        lines += ['An exact pair sum costs particles x neighbours: the last columns are the '
-                  'ratios of the particles and of the mean eq. 3 neighbours per particle (other '
-                  'particles within h, at the end of the timed steps) of the two scenes, and '
-                  'their product, the ratio of the pair terms.', '',
-                  '| ratio of median steps | value | particles | eq. 3 neighbours per particle '
-                  '| pair terms |', '|---' * 5 + '|']
+        lines += ['Each ratio of step times is timed side by side: '
+                  f"{report.get('scaling_rounds', 'several')} rounds, each a "
+                  'block of steps of one scene right after a block of the other, in one '
+                  "process; the value is the median of the rounds' ratios [p10-p90], so a "
+                  "drift of the machine's speed slows both alike (the scenes' own rows above "
+                  'are minutes apart: their ratio is the column after). An exact pair sum '
+                  'costs particles x neighbours: the last columns are the ratios of the '
+                  'particles and of the mean eq. 3 neighbours per particle (other particles '
+                  'within h, at the end of the timed steps) of the two scenes, and their '
+                  'product, the ratio of the pair terms.', '',
+                  '| ratio of step times | side by side | of the rows above | particles | '
+                  'eq. 3 neighbours per particle | pair terms |', '|---' * 6 + '|']
         work = report.get('scaling_work', {})
+        spreads = report.get('scaling_spread', {})
+        separate = report.get('scaling_separate', {})
         for k, v in report['scaling'].items():
             w = work.get(k)
             extra = (f" {w['particles']:.2f} | {w['neighbours']:.2f} | {w['pair_terms']:.2f} |"
                      if w else ' - | - | - |')
-            lines.append(f'| {k} | {v:.2f} |' + extra)
+            lo_hi = spreads.get(k)
+            side = _fmt(v, *lo_hi) if lo_hi else _fmt(v)
+            rows = _fmt(separate.get(k))
+            lines.append(f'| {k} | {side} | {rows} |' + extra)
     av = report.get('adaptive_vs_uniform')
     if av:
         lines += _section(report, 'Adaptive against uniform fine sampling',
@@ -1094,18 +1145,17 @@ def run(args, command='python -m wethair_ros.tools.bench'):
               'dt_s': DT, 'substeps': SUBSTEPS, 'scenes': []}
     with tempfile.TemporaryDirectory(prefix='wethair_bench_') as tmpdir:
         if not args.node_only:
+            scaled = {name for pair in SCALING for name in pair}
+            kept = {}       # the scaling ratios' scenes, timed again side by side at the end
             for name, (params, motion) in pick_scenes(args).items():
                 # The baselines are the pair path's physics: compared with that path only,
                 # on the scenes of the head radius they were measured on.
                 baselines_too = not args.no_baselines and name not in NO_BASELINES
                 report['scenes'].append(run_scene(name, params, motion, settings, tmpdir,
-                                                  baselines_too))
-            by_name = {s['name']: s for s in report['scenes']}
-            report['scaling'] = {f'{a} / {b}': by_name[a]['step_ms_median']
-                                 / by_name[b]['step_ms_median']
-                                 for a, b in SCALING if a in by_name and b in by_name}
-            report['scaling_work'] = {f'{a} / {b}': work_ratios(by_name[a], by_name[b])
-                                      for a, b in SCALING if a in by_name and b in by_name}
+                                                  baselines_too,
+                                                  kept if name in scaled else None))
+            report.update(scaling_ratios(report, kept, settings))
+            kept.clear()
             if not args.no_adaptive:
                 report['adaptive_vs_uniform'] = adaptive_vs_uniform(settings)
         if not args.no_node:
