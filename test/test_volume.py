@@ -111,12 +111,13 @@ def test_eq1_own_strand_share_matches_plain_loops(shaken):
 
 @pytest.mark.parametrize('channels', [1, 2])
 def test_splat_matches_plain_loops_on_any_thread_count(shaken, channels):
-    """The splat (two phases over slabs cut by particle count, each zeroing its own columns)
-    adds every particle's 27 weights once, on a shaken scalp and on hair bunched into a few
-    x columns (narrow and empty slabs), with 1 and 2 threads alike to the bit."""
+    """The splat (runs of particles in index order, each into a copy of the field, the copies
+    summed) adds every particle's 27 weights once, writes every cell of the box, on a shaken
+    scalp and on hair bunched into a few x columns, with 1 and 2 threads alike to the bit."""
     st = shaken.state
     grid = volume.VolumeGrid(st, channels=channels)
     grid.set_cell_size(shaken.density_pass.h)
+    assert grid.splat_parts == min(volume.SPLAT_PARTS_MAX, numba.config.NUMBA_NUM_THREADS)
     values = np.random.default_rng(7).uniform(0.5, 2.0, (st.n, channels))
     bunched = st.x.copy()
     bunched[:, 0] = st.x[0, 0] + 0.02 * (bunched[:, 0] - st.x[0, 0])  # x squeezed 50x
@@ -130,20 +131,20 @@ def test_splat_matches_plain_loops_on_any_thread_count(shaken, channels):
             for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
                 numba.set_num_threads(threads)
                 grid.field[:] = np.nan                 # every cell must be written
+                grid.scratch[:] = np.nan               # and every copy zeroed first
                 grid.splat(values)
                 fields.append(grid.field.copy())
-            assert expected.max() > 0.0 and np.all(np.diff(grid.slabs) >= 0)
+            assert expected.max() > 0.0
             np.testing.assert_allclose(fields[0], expected, rtol=1e-12, atol=1e-15)
             np.testing.assert_array_equal(fields[0], fields[1])
     finally:
         numba.set_num_threads(caller)
-    assert grid.box_dims[0] < 2 * volume.SLABS            # the bunched hair: narrow slabs
+    assert grid.box_dims[0] < 8                         # the bunched hair: a few columns
 
 
-def test_build_sorts_by_column_in_index_order_on_any_thread_count(shaken):
-    """The grid's counting sort (each chunk through its own cursors) gives the inside particles
-    by x column, in index order within a column, into the box the stencils touch: the same
-    on 1 and 2 threads."""
+def test_build_counts_bases_from_the_box_the_stencils_touch(shaken):
+    """After a build every inside particle's base is counted from the box's first cell, and
+    the box is the tightest that holds every stencil: the same on 1 and 2 threads."""
     st = shaken.state
     grid = volume.VolumeGrid(st, channels=2)
     grid.set_cell_size(0.4 * shaken.density_pass.h)
@@ -153,19 +154,16 @@ def test_build_sorts_by_column_in_index_order_on_any_thread_count(shaken):
         for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
             numba.set_num_threads(threads)
             grid.build(st.x, st.n)
-            count = int(grid.inside.sum())
-            results.append((grid.order[:count].copy(), grid.base.copy(),
-                            grid.start[:grid.box_dims[0] + 1].copy()))
+            results.append((grid.base.copy(), grid.box_first.copy(), grid.box_dims.copy()))
     finally:
         numba.set_num_threads(caller)
-    order, base, start = results[0]
-    inside = np.flatnonzero(grid.inside)
-    assert inside.size == st.n
-    expected = inside[np.argsort(base[inside, 0], kind='stable')]
-    np.testing.assert_array_equal(order, expected)
-    np.testing.assert_array_equal(start, np.searchsorted(base[expected, 0],
-                                                         np.arange(grid.box_dims[0] + 1)))
-    assert base.min() == 0 and np.all(base.max(axis=0) + 3 == grid.box_dims)   # tight box
+    base, first, dims = results[0]
+    assert grid.inside.all()
+    local = (st.x - grid.trans) @ grid.rot
+    lattice = np.floor((local - grid.origin) * grid.inv_cell).astype(np.int64) - 1
+    np.testing.assert_array_equal(base + first, lattice)
+    assert base.min() == 0 and np.all(base.max(axis=0) + 3 == dims)   # tight box
+    assert grid.field.size == np.prod(dims) * 2
     for a, b in zip(results[0], results[1]):
         np.testing.assert_array_equal(a, b)
 
@@ -234,7 +232,8 @@ def test_hair_spread_beyond_the_grid_s_memory_is_clipped_not_lost(random_state, 
     inside = grid.inside[:st.n]
     assert 0 < inside.sum() < st.n                            # some hair left out
     assert np.all(grid.base[inside] >= 0) and np.all(grid.base[inside] + 3 <= grid.box_dims)
-    assert np.array_equal(np.sort(grid.order[:inside.sum()]), np.flatnonzero(inside))
+    assert np.all(grid.weights[:st.n][~inside] == 0.0)           # they splat nothing
+    assert np.all(np.isfinite(grid.field))
     assert np.all(np.isfinite(st.density_other)) and np.all(st.density_other[~inside] == 0.0)
     assert np.all(st.density[~inside] >= st.mass[~inside])    # the own strand's term stays
 

@@ -25,11 +25,10 @@ memory is held for the largest such box so far, at most ``MAX_CELLS`` values, bo
 far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
-Race-free and deterministic: the splat sorts particles by x column (counting sort) and adds
-them in two phases over slabs of x columns (even slabs, then odd), at least 2 columns
-wide, so that the 3-column stencils of one phase never overlap; the slabs are cut by particle
-count, not by thread; the gather and the own-strand terms are per particle. Threads do not
-change a bit of the result.
+Race-free and deterministic: the splat cuts the particles, in index order, into a fixed
+number of runs (``splat_parts``, not the threads in use), each adding into a copy of the field
+of its own, and sums the copies in a fixed order; the gather and the own-strand terms are per
+particle. Threads do not change a bit of the result.
 
 Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s, h =
 32.2 mm; ``docs/experiments/measure_volume.py``), against the pair pass, relative differences
@@ -46,9 +45,9 @@ cell       ``density`` median  ``density_other`` median  ``density_other``    re
 =========  ==================  ========================  ===================  ============
 
 0.6 h is where the analytic normalisation sits closest to the pair sum on hair (lines and
-sheets, not an even 3D fill), hence ``CELL_FACTOR``. Time, grid included (locate + sort, splat,
+sheets, not an even 3D fill), hence ``CELL_FACTOR``. Time, grid included (its build, splat,
 gather + own strand): 9.1 ms against 26.8 ms for the pair pass with its hash (0.34x) in one
-run, 12.2 against 20.8 ms (0.58x) in another on the loaded machine; of it locate + sort 1.5-2.4
+run, 12.2 against 20.8 ms (0.58x) in another on the loaded machine; of it the build 1.5-2.4
 ms, splat 0.9-1.3 ms, the rest the gather and the own-strand sums (about 28 evaluations of
 ``K`` per particle). Shifting the grid by half a cell moves ``density_other`` by 3.1 % in the
 median (10 % at p95), which is why the grid is anchored in the head frame.
@@ -57,6 +56,7 @@ median (10 % at p95), which is why the grid is anchored in the head frame.
 import math
 
 import numpy as np
+import numba
 from numba import njit, prange
 
 from .density import check_reference, DensityPass
@@ -65,12 +65,12 @@ from .neighbours import CHUNKS, chunk_range, FASTMATH
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
 MAX_CELLS = 1 << 22          # the occupied box holds at most this many values (32 MiB)
 MARGIN_CELLS = 2
-SLABS = 8                    # splat: x slabs, 4 a phase (``slab_bounds``; even, for the phases)
+SPLAT_PARTS_MAX = 4          # copies of the field the splat adds into, at most (``splat_parts``)
 
 
 @njit(cache=True, nogil=True, parallel=True)
 def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside, chunk_lo,
-           chunk_hi, counts):
+           chunk_hi):
     """Lattice stencil of every particle: lowest cell ``base``, 3 x 3 weights, per-chunk box.
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
@@ -80,15 +80,13 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
     buffer's from its allocation (3.5 % off the grid's build). ``chunk_lo``, ``chunk_hi``
     (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
     ``box_of_chunks`` (a pass of its own over the particles for the occupied box cost 0.2 ms a
-    build at 1,000 x 32); ``counts`` (chunks, lattice columns): the inside particles of each
-    chunk in each x column, for the sort.
+    build at 1,000 x 32).
     """
     chunks = chunk_lo.shape[0]
     for chunk in prange(chunks):
         k0, k1 = chunk_range(chunk, n, chunks)
         lo0, lo1, lo2 = dims[0], dims[1], dims[2]
         hi0 = hi1 = hi2 = np.int64(-1)
-        counts[chunk, :] = 0
         for i in range(k0, k1):
             ok = True
             for a in range(3):
@@ -112,7 +110,6 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                     ok = False
             inside[i] = ok
             if ok:
-                counts[chunk, base[i, 0]] += 1
                 lo0, hi0 = min(lo0, base[i, 0]), max(hi0, base[i, 0])
                 lo1, hi1 = min(lo1, base[i, 1]), max(hi1, base[i, 1])
                 lo2, hi2 = min(lo2, base[i, 2]), max(hi2, base[i, 2])
@@ -153,89 +150,33 @@ def box_of_chunks(chunk_lo, chunk_hi, dims, first, size):
 
 
 @njit(cache=True, nogil=True)
-def leave_out_unheld(n, base, weights, padded, inside, first, size, counts):
+def leave_out_unheld(n, base, weights, padded, inside, first, size):
     """Leave out the stencils a clipped box (``VolumeGrid._clip_box``) does not hold.
 
-    ``inside`` False, weights 0, and uncounted from ``counts`` (see ``locate``). Rare: only
-    when the hair spreads past ``MAX_CELLS``.
+    ``inside`` False, weights 0. Rare: only when the hair spreads past ``MAX_CELLS``.
     """
-    chunks = counts.shape[0]
-    for chunk in range(chunks):
-        k0, k1 = chunk_range(chunk, n, chunks)
-        for i in range(k0, k1):
-            if not inside[i]:
-                continue
-            held = True
-            for a in range(3):
-                held = held and first[a] <= base[i, a] <= first[a] + size[a] - 3
-            if not held:
-                counts[chunk, base[i, 0]] -= 1
-                inside[i] = False
-                _leave_out(i, base, weights, padded)
-
-
-@njit(cache=True, nogil=True)
-def column_starts(counts, first_column, nx, start, cursor):
-    """Where each x column's particles begin in the sorted order, and each chunk's within it.
-
-    Column ``c`` of the box (lattice column ``first_column + c``) holds ``order[start[c]:
-    start[c + 1]]``: the particles of chunk 0 in it, then chunk 1's, ... (index order, as
-    the chunks are runs of indices). ``cursor[chunk, c]``: where chunk's first one goes.
-    """
-    run = 0
-    for c in range(nx):
-        start[c] = run
-        for chunk in range(counts.shape[0]):
-            cursor[chunk, c] = run
-            run += counts[chunk, first_column + c]
-    start[nx] = run
+    for i in range(n):
+        if not inside[i]:
+            continue
+        held = True
+        for a in range(3):
+            held = held and first[a] <= base[i, a] <= first[a] + size[a] - 3
+        if not held:
+            inside[i] = False
+            _leave_out(i, base, weights, padded)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def sort_columns(n, base, inside, first, cursor, order):
-    """Bases into the box at ``first``, and the inside particles sorted by x column.
-
-    A counting sort (``column_starts`` made the offsets from ``locate``'s counts), in index
-    order within a column: the particles of column ``bx`` are ``order[start[bx]:start[bx+1]]``,
-    and the splat's slabs are runs of them. Within a column, index order keeps a strand's
-    particles together, so consecutive ones read their rows in sequence and write cells next
-    to each other (a sort by (x, y) pencil made the density grid's build about 1.1x slower,
-    and no pass faster). Each chunk writes through its own cursors: the order is the same on
-    any number of threads (serial, this sort took 0.27 ms a build at 1,000 x 32).
-    """
-    chunks = cursor.shape[0]
+def into_box(n, base, inside, first):
+    """Bases of the inside particles counted from the box's first cell ``first``."""
     f0, f1, f2 = first[0], first[1], first[2]
-    for chunk in prange(chunks):
-        k0, k1 = chunk_range(chunk, n, chunks)
+    for chunk in prange(CHUNKS):
+        k0, k1 = chunk_range(chunk, n, CHUNKS)
         for i in range(k0, k1):
             if inside[i]:
-                c = base[i, 0] - f0
-                base[i, 0] = c
+                base[i, 0] -= f0
                 base[i, 1] -= f1
                 base[i, 2] -= f2
-                order[cursor[chunk, c]] = i
-                cursor[chunk, c] += 1
-
-
-@njit(cache=True, nogil=True)
-def slab_bounds(start, nx, bounds):
-    """Split the x columns into ``bounds.size - 1`` slabs of about equal particle counts.
-
-    Slab ``k`` is the base columns ``[bounds[k], bounds[k + 1])``, at least 2 wide, so that
-    slabs of one parity never write the same cell (a stencil spans its base column and the 2
-    after it); near the end a slab may be narrower, and the rest empty. ``start``: see
-    ``sort_columns``. The bounds depend on the particles only, not on the thread count.
-    """
-    slabs = bounds.size - 1
-    total = start[nx]
-    bounds[0] = 0
-    c = 0
-    for k in range(1, slabs):
-        c = max(c, bounds[k - 1] + 2)
-        while c < nx and start[c] < total * k // slabs:
-            c += 1
-        bounds[k] = min(c, nx)
-    bounds[slabs] = nx
 
 
 @njit(cache=True, nogil=True, inline='always', fastmath=FASTMATH)
@@ -263,35 +204,38 @@ def _splat_particle(values, base, weights, i, ny, nz, two, field):
 
 
 @njit(cache=True, nogil=True, parallel=True, fastmath=FASTMATH)
-def splat(values, base, weights, start, order, dims, bounds, field):
-    """Each particle's row of ``values`` (N, 1 or 2) into ``field`` (nx * ny * nz * C, flat).
+def splat(values, base, weights, n, inside, dims, scratch, field):
+    """Each inside particle's row of ``values`` (N, 1 or 2) into ``field`` (nx * ny * nz * C).
 
-    Two parallel phases over the slabs of ``slab_bounds`` (even slabs, then odd), so no two
-    threads write the same cell and every thread gets about the same number of particles;
-    each slab zeroes the columns that no other slab writes before it (even: its own and the
-    2 it spills into; odd: the rest of its own). Three phases of columns 3 apart and a
-    zeroing pass (4 parallel regions, a thread idle where the hair is unevenly spread) took
-    1.0 against 0.69 ms on eq. 1's grid at 1,000 x 32. A stencil's z row of 3 cells and their
-    channels are contiguous; the row is weighted once per particle and added to the 9 rows,
-    written out for one or two channels (a loop over the channels ran 2x slower, and a
-    scratch row per column 1.5-2x).
+    The particles in index order are cut into ``1 + scratch.size // field.size`` runs: run 0
+    adds into ``field``, run ``p`` into the ``p``-th ``field.size`` values of ``scratch``, each
+    zeroed first by the thread that fills it; then ``field`` gets the copies added in run
+    order. In index order a run reads its particles' rows in sequence and writes the cells of
+    consecutive particles of a strand next to each other. Two runs against the particles
+    sorted by x column and added in two phases over slabs of columns (no copy, but rows read
+    in column order): 0.21x and 0.31x the time of the density's and eq. 1's splats at 10,000 x
+    16 (160,000 particles, where the sorted rows missed the caches), 0.78x and 1.0x at 1,000 x
+    32 (32,000).
     """
-    nx, ny, nz = dims[0], dims[1], dims[2]
+    ny, nz = dims[1], dims[2]
     two = values.shape[1] == 2
-    per_column = ny * nz * values.shape[1]
-    slab_bounds(start, nx, bounds)
-    slabs = bounds.size - 1
-    for phase in range(2):
-        for g in prange(slabs // 2):
-            k = 2 * g + phase
-            first, end = bounds[k], bounds[k + 1]
-            if phase == 0:
-                zero_from, zero_to = first, min(end + 2, bounds[min(k + 2, slabs)])
-            else:
-                zero_from, zero_to = min(first + 2, end), end
-            field[zero_from * per_column:zero_to * per_column] = 0.0
-            for j in range(start[first], start[end]):
-                _splat_particle(values, base, weights, order[j], ny, nz, two, field)
+    size = field.size
+    parts = 1 + scratch.size // size if size > 0 else 1
+    for p in prange(parts):
+        copy = field if p == 0 else scratch[(p - 1) * size:p * size]
+        copy[:] = 0.0
+        k0, k1 = chunk_range(p, n, parts)
+        for i in range(k0, k1):
+            if inside[i]:
+                _splat_particle(values, base, weights, i, ny, nz, two, copy)
+    if parts > 1:
+        for chunk in prange(CHUNKS):
+            c0, c1 = chunk_range(chunk, size, CHUNKS)
+            for c in range(c0, c1):
+                total = field[c]
+                for p in range(parts - 1):
+                    total += scratch[p * size + c]
+                field[c] = total
 
 
 @njit(cache=True, nogil=True, inline='always')
@@ -406,6 +350,16 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
             density[i] += other
 
 
+def splat_parts():
+    """Runs of particles the splat cuts, each into a copy of the field: 1 to ``SPLAT_PARTS_MAX``.
+
+    The process's kernel threads (``NUMBA_NUM_THREADS``, fixed for the process), not the
+    threads in use, so a field is the same to the bit whatever ``numba.set_num_threads`` says;
+    at most ``SPLAT_PARTS_MAX``, because each copy is memory.
+    """
+    return max(1, min(SPLAT_PARTS_MAX, numba.config.NUMBA_NUM_THREADS))
+
+
 class VolumeGrid:
     """A dense head-frame lattice and each particle's stencil; ``build`` locates, ``splat`` fills.
 
@@ -429,8 +383,7 @@ class VolumeGrid:
         # 6..8 stay 0. Kept apart from ``weights``: the splat read a view of it 1.1x slower.
         self.padded = np.zeros((n, 3, 9))
         self.inside = np.zeros(n, dtype=np.bool_)
-        self.order = np.zeros(n, dtype=np.int64)
-        self.slabs = np.zeros(SLABS + 1, dtype=np.int64)
+        self.splat_parts = splat_parts()
         self.rot = np.eye(3)
         self.trans = np.zeros(3)
         self.box_first = np.zeros(3, dtype=np.int64)
@@ -466,21 +419,16 @@ class VolumeGrid:
         # Particles of one strand whose stencils can meet: K's support is 3 sqrt(3) cells.
         self.stencil_window = self.strand_window(3.0 * math.sqrt(3.0) * cell)
         self._buffer = np.zeros(0)
-        self.start = np.zeros(1, dtype=np.int64)
-        self._cursor = np.zeros((CHUNKS, 0), dtype=np.int64)
-        self._counts = np.zeros((CHUNKS, int(self.dims[0])), dtype=np.int64)
+        self._scratch = np.zeros(0)
         self._set_box(np.zeros(3, dtype=np.int64), np.ones(3, dtype=np.int64))
 
     def _reserve(self, dims):
         """Room for a box of ``dims`` cells; grows (allocates) only past the largest so far."""
-        cells, columns = int(np.prod(dims)), int(dims[0])
+        cells = int(np.prod(dims))
         if cells * self.channels > self._buffer.size:
             room = min(max(cells + cells // 4, 1024), MAX_CELLS // self.channels)
             self._buffer = np.zeros(room * self.channels)
-        if columns > self._cursor.shape[1]:
-            room = columns + columns // 4
-            self.start = np.zeros(room + 1, dtype=np.int64)
-            self._cursor = np.zeros((CHUNKS, room), dtype=np.int64)
+            self._scratch = np.zeros((self.splat_parts - 1) * room * self.channels)
 
     def _clip_box(self):
         """Shrink the occupied box about its centre to ``MAX_CELLS`` values (rare).
@@ -506,7 +454,9 @@ class VolumeGrid:
     def _set_box(self, first, dims):
         self.box_first[:] = first
         self.box_dims[:] = dims
-        self.field = self._buffer[:int(np.prod(self.box_dims)) * self.channels]
+        size = int(np.prod(self.box_dims)) * self.channels
+        self.field = self._buffer[:size]
+        self.scratch = self._scratch[:(self.splat_parts - 1) * size]
 
     def set_frame(self, rot, trans):
         """Head pose (rotation head -> world, position): the grid moves with it."""
@@ -514,32 +464,29 @@ class VolumeGrid:
         self.trans[:] = trans
 
     def build(self, x, n=None):
-        """Stencils of the first ``n`` rows of ``x`` in the box they occupy, sorted by column.
+        """Stencils of the first ``n`` rows of ``x`` in the box they occupy, counted from it.
 
         Allocates only when the hair occupies a larger box than ever before (``_reserve``).
         """
         n = x.shape[0] if n is None else int(n)
         locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
-               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi,
-               self._counts)
+               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi)
         box_of_chunks(self._chunk_lo, self._chunk_hi, self.dims, self.box_first,
                       self.box_dims)
         if int(np.prod(self.box_dims)) * self.channels > MAX_CELLS:
             self._clip_box()
             leave_out_unheld(n, self.base, self.weights, self.padded, self.inside,
-                             self.box_first, self.box_dims, self._counts)
+                             self.box_first, self.box_dims)
         self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
-        column_starts(self._counts, self.box_first[0], self.box_dims[0], self.start,
-                      self._cursor)
-        sort_columns(n, self.base, self.inside, self.box_first, self._cursor, self.order)
+        into_box(n, self.base, self.inside, self.box_first)
         self.x = x
         self.n = n
 
     def splat(self, values):
         """Rows of ``values`` (N, channels) of the built particles into ``field``."""
-        splat(values, self.base, self.weights, self.start, self.order, self.box_dims,
-              self.slabs, self.field)
+        splat(values, self.base, self.weights, self.n, self.inside, self.box_dims,
+              self.scratch, self.field)
 
 
 class VolumePass(DensityPass):
