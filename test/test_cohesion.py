@@ -6,6 +6,7 @@ Timings at 1000 strands x 32 particles: ``PYTHONPATH=. python test/test_cohesion
 import math
 import time
 
+import numba
 import numpy as np
 import pytest
 
@@ -13,7 +14,7 @@ from references import (cohesion_reference, exchange_across_strands_reference,
                         separate_strands_reference)
 from wethair_ros.sim.cohesion import (KERNELS, Q0, U_ATTEN, CohesionPass, cohesion_kernel,
                                       kernel_c, kernel_support)
-from wethair_ros.sim.exchange import exchange_period, exchange_time, WaterExchange
+from wethair_ros.sim.exchange import CONTACT, exchange_period, exchange_time, WaterExchange
 from wethair_ros.sim.separation import SKIN, StrandSeparation
 from wethair_ros.sim.density import DensityPass
 from wethair_ros.sim.neighbours import CHUNKS
@@ -400,6 +401,31 @@ def test_exchange_matches_brute_force():
     WaterExchange(st).run(st, 1 / 60, 2.0)
     np.testing.assert_allclose(st.saturation, ref, rtol=0.0, atol=1e-9)
     assert np.abs(st.saturation - s0).max() > 1e-3           # something did flow
+
+
+def test_exchange_is_the_same_on_any_thread_count():
+    """Each slice of the contact list adds into its own rows, summed in slice order: one and
+    two threads move the same water to the bit, and the pairs counted are the touching ones."""
+    st, rng = random_cloud(33, n_strands=60, spread=0.02)
+    s0 = st.saturation.copy()
+    caller = numba.get_num_threads()
+    results = []
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            st.saturation[:] = s0
+            ex = WaterExchange(st)
+            ex.run(st, 1 / 60, 2.0)
+            results.append((st.saturation.copy(), ex.counts.copy()))
+    finally:
+        numba.set_num_threads(caller)
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
+    d = np.linalg.norm(st.x[:, None] - st.x[None], axis=2)
+    touching = ((d < CONTACT * (st.radius[:, None] + st.radius[None]))
+                & (st.strand[:, None] != st.strand[None]))
+    np.testing.assert_array_equal(results[0][1], touching.sum(axis=1))
+    assert np.abs(results[0][0] - s0).max() > 1e-3           # something did flow
 
 
 def test_exchange_keeps_its_list_on_hair_held_still_in_the_head_frame():

@@ -117,7 +117,7 @@ def test_splat_matches_plain_loops_on_any_thread_count(shaken, channels):
     st = shaken.state
     grid = volume.VolumeGrid(st, channels=channels)
     grid.set_cell_size(shaken.density_pass.h)
-    assert grid.splat_parts == min(volume.SPLAT_PARTS_MAX, numba.config.NUMBA_NUM_THREADS)
+    assert grid.splat_parts == min(4, numba.config.NUMBA_NUM_THREADS)
     values = np.random.default_rng(7).uniform(0.5, 2.0, (st.n, channels))
     bunched = st.x.copy()
     bunched[:, 0] = st.x[0, 0] + 0.02 * (bunched[:, 0] - st.x[0, 0])  # x squeezed 50x

@@ -22,9 +22,9 @@ per exchange instead of once a step, which on a shaking head was the saturation 
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
-from .neighbours import ContactList
+from .neighbours import ContactList, SLICES
 
 CONTACT = 1.5             # water exchange between particles closer than CONTACT * R
 SKIN = 1.0                # its contact list reaches SKIN * R further, reused while it holds
@@ -63,43 +63,61 @@ def _touching(x, radius, contact, i, j):
     return dx * dx + dy * dy + dz * dz < limit * limit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, parallel=True, inline='always')
+def _sum_slices(acc, n, out):
+    """``out[i] = sum_s acc[s, i]`` for ``i < n``, in slice order."""
+    for i in prange(n):
+        total = acc[0, i]
+        for s in range(1, acc.shape[0]):
+            total += acc[s, i]
+        out[i] = total
+
+
+@njit(cache=True, nogil=True, parallel=True)
 def exchange_from_pairs(entries, first, second, found, x, radius, contact, saturation,
-                        water_capacity, n, k_rate, counts, water_in):
+                        water_capacity, n, k_rate, counts, water_in, counts_acc, water_acc):
     """``water_in[i] = sum_j k_ij c_ij (S_j - S_i)`` over the touching pairs of a ``ContactList``.
 
     The listed pairs of ``x`` closer than ``contact R_ij`` touch (the list reaches further).
     Counts the contacts of every particle, then adds each pair's ``q = k_ij c_ij (S_j - S_i)``
     to i and subtracts it from j: exactly what one gains the other loses. The list holds sorted
-    positions; ``entries`` maps them to particle ids. Returns the number of touching pairs.
+    positions; ``entries`` maps them to particle ids. Slice ``s`` of ``SLICES`` takes the
+    list's chunks ``s, s + SLICES, ...`` into its rows of ``counts_acc`` and ``water_acc``
+    (SLICES, N), summed in slice order: the same to the bit on any number of threads. Returns
+    the number of touching pairs.
     """
-    counts[:n] = 0
-    water_in[:n] = 0.0
+    slices = counts_acc.shape[0]
     per = first.size // found.size
-    pairs = 0
-    for c in range(found.size):
-        for t in range(c * per, c * per + found[c]):
-            i = entries[first[t]]
-            j = entries[second[t]]
-            if _touching(x, radius, contact, i, j):
-                counts[i] += 1
-                counts[j] += 1
-                pairs += 1
-    for c in range(found.size):
-        for t in range(c * per, c * per + found[c]):
-            i = entries[first[t]]
-            j = entries[second[t]]
-            if not _touching(x, radius, contact, i, j):
-                continue
-            cap_sum = water_capacity[i] + water_capacity[j]
-            if cap_sum <= 0.0:
-                continue
-            k_pair = min(k_rate, 1.0 / max(counts[i], counts[j]))
-            c_pair = water_capacity[i] * water_capacity[j] / cap_sum
-            q = k_pair * c_pair * (saturation[j] - saturation[i])
-            water_in[i] += q
-            water_in[j] -= q
-    return pairs
+    for s in prange(slices):
+        acc = counts_acc[s]
+        acc[:n] = 0
+        for c in range(s, found.size, slices):
+            for t in range(c * per, c * per + found[c]):
+                i = entries[first[t]]
+                j = entries[second[t]]
+                if _touching(x, radius, contact, i, j):
+                    acc[i] += 1
+                    acc[j] += 1
+    _sum_slices(counts_acc, n, counts)
+    for s in prange(slices):
+        acc = water_acc[s]
+        acc[:n] = 0.0
+        for c in range(s, found.size, slices):
+            for t in range(c * per, c * per + found[c]):
+                i = entries[first[t]]
+                j = entries[second[t]]
+                if not _touching(x, radius, contact, i, j):
+                    continue
+                cap_sum = water_capacity[i] + water_capacity[j]
+                if cap_sum <= 0.0:
+                    continue
+                k_pair = min(k_rate, 1.0 / max(counts[i], counts[j]))
+                c_pair = water_capacity[i] * water_capacity[j] / cap_sum
+                q = k_pair * c_pair * (saturation[j] - saturation[i])
+                acc[i] += q
+                acc[j] -= q
+    _sum_slices(water_acc, n, water_in)
+    return counts[:n].sum() // 2
 
 
 @njit(cache=True, nogil=True)
@@ -126,6 +144,8 @@ class WaterExchange:
         self.listed_skin = 0.0        # the skin of the last list
         self.counts = np.zeros(n, dtype=np.int64)
         self.water_in = np.zeros(n)
+        self.counts_acc = np.zeros((SLICES, n), dtype=np.int64)   # per-slice sums
+        self.water_acc = np.zeros((SLICES, n))
 
     def run(self, state, dt, rate, water_capacity=None, frame=None):
         """Exchange water for ``dt`` seconds at ``rate`` (1/s), updating ``state.saturation``.
@@ -149,5 +169,6 @@ class WaterExchange:
             cl.build(state.x, state, self.contact, self.listed_skin, frame)
         if exchange_from_pairs(cl.grid.entries, cl.first, cl.second, cl.found, state.x,
                                state.radius, self.contact, state.saturation, cap, n, k_rate,
-                               self.counts, self.water_in) > 0:
+                               self.counts, self.water_in, self.counts_acc,
+                               self.water_acc) > 0:
             _apply_water(state.saturation, cap, self.water_in, n)

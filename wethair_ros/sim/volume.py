@@ -26,7 +26,7 @@ far a particle flies. A particle outside the box, or not finite, splats and gath
 (its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
 
 Race-free and deterministic: the splat cuts the particles, in index order, into a fixed
-number of runs (``splat_parts``, not the threads in use), each adding into a copy of the field
+number of runs (``SPLAT_PARTS``, not the threads in use), each adding into a copy of the field
 of its own, and sums the copies in a fixed order; the gather and the own-strand terms are per
 particle. Threads do not change a bit of the result.
 
@@ -56,16 +56,18 @@ median (10 % at p95), which is why the grid is anchored in the head frame.
 import math
 
 import numpy as np
-import numba
 from numba import njit, prange
 
 from .density import check_reference, DensityPass
-from .neighbours import CHUNKS, chunk_range, FASTMATH
+from .neighbours import CHUNKS, chunk_range, FASTMATH, SLICES
 
 CELL_FACTOR = 0.6            # cell = CELL_FACTOR * h, chosen by measurement (module docstring)
 MAX_CELLS = 1 << 22          # the occupied box holds at most this many values (32 MiB)
 MARGIN_CELLS = 2
-SPLAT_PARTS_MAX = 4          # copies of the field the splat adds into, at most (``splat_parts``)
+# The splat's runs of particles, each into a copy of the field: one a kernel thread of the
+# process (``neighbours.SLICES``, not the threads in use: the same field to the bit whatever
+# numba.set_num_threads says), at most 4, because each copy is memory.
+SPLAT_PARTS = min(SLICES, 4)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -350,16 +352,6 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
             density[i] += other
 
 
-def splat_parts():
-    """Runs of particles the splat cuts, each into a copy of the field: 1 to ``SPLAT_PARTS_MAX``.
-
-    The process's kernel threads (``NUMBA_NUM_THREADS``, fixed for the process), not the
-    threads in use, so a field is the same to the bit whatever ``numba.set_num_threads`` says;
-    at most ``SPLAT_PARTS_MAX``, because each copy is memory.
-    """
-    return max(1, min(SPLAT_PARTS_MAX, numba.config.NUMBA_NUM_THREADS))
-
-
 class VolumeGrid:
     """A dense head-frame lattice and each particle's stencil; ``build`` locates, ``splat`` fills.
 
@@ -383,7 +375,7 @@ class VolumeGrid:
         # 6..8 stay 0. Kept apart from ``weights``: the splat read a view of it 1.1x slower.
         self.padded = np.zeros((n, 3, 9))
         self.inside = np.zeros(n, dtype=np.bool_)
-        self.splat_parts = splat_parts()
+        self.splat_parts = SPLAT_PARTS
         self.rot = np.eye(3)
         self.trans = np.zeros(3)
         self.box_first = np.zeros(3, dtype=np.int64)
