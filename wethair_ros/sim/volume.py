@@ -71,15 +71,14 @@ SPLAT_PARTS = min(SLICES, 4)
 
 
 @njit(cache=True, nogil=True, parallel=True)
-def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, inside, chunk_lo,
-           chunk_hi):
+def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chunk_lo, chunk_hi):
     """Lattice stencil of every particle: lowest cell ``base``, 3 x 3 weights, per-chunk box.
 
     ``local = (x - trans) rot`` (rot maps head to world); ``u = (local - origin) / cell``; the
     nearest node is cell ``floor(u)``, the stencil the cells around it. Outside the lattice or
-    not finite: ``inside`` False, base 0, weights 0. ``padded`` (see ``axis_overlap``): the
-    weights again between zeros; only entries 3..5 are written, the zeros around them are the
-    buffer's from its allocation (3.5 % off the grid's build). ``chunk_lo``, ``chunk_hi``
+    not finite: ``inside`` False, base 0, weights 0. ``weights`` is entries 3..5 of
+    ``VolumeGrid.padded`` (see ``axis_overlap``): the zeros around them are the buffer's from
+    its allocation. ``chunk_lo``, ``chunk_hi``
     (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
     ``box_of_chunks`` (a pass of its own over the particles for the occupied box cost 0.2 ms a
     build at 1,000 x 32).
@@ -99,15 +98,9 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                     c = math.floor(u)
                     f = u - c - 0.5
                     base[i, a] = np.int64(c) - 1
-                    w0 = 0.5 * (0.5 - f) ** 2
-                    w1 = 0.75 - f * f
-                    w2 = 0.5 * (0.5 + f) ** 2
-                    weights[i, a, 0] = w0
-                    weights[i, a, 1] = w1
-                    weights[i, a, 2] = w2
-                    padded[i, a, 3] = w0
-                    padded[i, a, 4] = w1
-                    padded[i, a, 5] = w2
+                    weights[i, a, 0] = 0.5 * (0.5 - f) ** 2
+                    weights[i, a, 1] = 0.75 - f * f
+                    weights[i, a, 2] = 0.5 * (0.5 + f) ** 2
                 else:
                     ok = False
             inside[i] = ok
@@ -116,19 +109,18 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, padded, insi
                 lo1, hi1 = min(lo1, base[i, 1]), max(hi1, base[i, 1])
                 lo2, hi2 = min(lo2, base[i, 2]), max(hi2, base[i, 2])
             else:
-                _leave_out(i, base, weights, padded)
+                _leave_out(i, base, weights)
         chunk_lo[chunk, 0], chunk_lo[chunk, 1], chunk_lo[chunk, 2] = lo0, lo1, lo2
         chunk_hi[chunk, 0], chunk_hi[chunk, 1], chunk_hi[chunk, 2] = hi0, hi1, hi2
 
 
 @njit(cache=True, nogil=True, inline='always')
-def _leave_out(i, base, weights, padded):
+def _leave_out(i, base, weights):
     """Particle ``i`` splats and gathers nothing: base 0, weights 0 (``inside`` is False)."""
     for a in range(3):
         base[i, a] = 0
         for c in range(3):
             weights[i, a, c] = 0.0
-            padded[i, a, 3 + c] = 0.0
 
 
 @njit(cache=True, nogil=True)
@@ -152,7 +144,7 @@ def box_of_chunks(chunk_lo, chunk_hi, dims, first, size):
 
 
 @njit(cache=True, nogil=True)
-def leave_out_unheld(n, base, weights, padded, inside, first, size):
+def leave_out_unheld(n, base, weights, inside, first, size):
     """Leave out the stencils a clipped box (``VolumeGrid._clip_box``) does not hold.
 
     ``inside`` False, weights 0. Rare: only when the hair spreads past ``MAX_CELLS``.
@@ -165,7 +157,7 @@ def leave_out_unheld(n, base, weights, padded, inside, first, size):
             held = held and first[a] <= base[i, a] <= first[a] + size[a] - 3
         if not held:
             inside[i] = False
-            _leave_out(i, base, weights, padded)
+            _leave_out(i, base, weights)
 
 
 @njit(cache=True, nogil=True, parallel=True)
@@ -370,10 +362,11 @@ class VolumeGrid:
         if self.channels not in (1, 2):
             raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
-        self.weights = np.zeros((n, 3, 3))
-        # The weights again between zeros (``axis_overlap``): locate writes 3..5, 0..2 and
-        # 6..8 stay 0. Kept apart from ``weights``: the splat read a view of it 1.1x slower.
+        # Each axis's 3 weights between zeros, for the overlap of two stencils
+        # (``axis_overlap``); ``weights`` is a view of entries 3..5 (a separate array written
+        # twice took 1.03-1.08x the whole step).
         self.padded = np.zeros((n, 3, 9))
+        self.weights = self.padded[:, :, 3:6]
         self.inside = np.zeros(n, dtype=np.bool_)
         self.splat_parts = SPLAT_PARTS
         self.rot = np.eye(3)
@@ -462,12 +455,12 @@ class VolumeGrid:
         """
         n = x.shape[0] if n is None else int(n)
         locate(x, n, self.rot, self.trans, self.origin, self.inv_cell, self.dims, self.base,
-               self.weights, self.padded, self.inside, self._chunk_lo, self._chunk_hi)
+               self.weights, self.inside, self._chunk_lo, self._chunk_hi)
         box_of_chunks(self._chunk_lo, self._chunk_hi, self.dims, self.box_first,
                       self.box_dims)
         if int(np.prod(self.box_dims)) * self.channels > MAX_CELLS:
             self._clip_box()
-            leave_out_unheld(n, self.base, self.weights, self.padded, self.inside,
+            leave_out_unheld(n, self.base, self.weights, self.inside,
                              self.box_first, self.box_dims)
         self._reserve(self.box_dims)
         self._set_box(self.box_first, self.box_dims)
