@@ -109,20 +109,22 @@ def test_targets_pass_and_fail_on_the_issue_limits():
     big = {'name': 'scalp_4000x32'}
     volume = {'name': 'scalp_1000x32_volume', 'step_ms_median': 20.0}
     moonshot = {'name': 'scalp_10000x16_volume', 'step_ms_median': 30.0}
+    default = {'name': 'scalp_1000x32_packing', 'step_ms_median': 7.5}
     node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 57.5,
             'rss_mb_max': 420.0, 'warm_first_message_s': None}
-    report = {'scenes': [scene, big, volume, moonshot],
+    report = {'scenes': [scene, big, volume, moonshot, default],
               'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0,
                           'scalp_4000x32_volume / scalp_1000x32_volume': 4.6}, 'node': node}
     result = {t['target']: t['ok'] for t in bench.check_targets(report)}
     assert result == {
-        'step at 1000x32, median ms <= 16.7': True,
-        'step at 1000x32, median ms <= 8 (aim)': False,
+        'step at 1000x32 (pairs), median ms <= 16.7': True,
         'PointCloud2 at 1000x32, median ms <= 2': True,
         'MarkerArray at 1000x32, median ms <= 3': False,
         'NumPy baseline / step at 1000x32 >= 20': True,
         'naive numba / step at 1000x32 >= 5': False,
         'step at 1000x32 (volume), median ms <= 16.7': False,
+        'step at 1000x32 (packing), median ms <= 16.7': True,
+        'step at 1000x32 (packing), median ms <= 8 (aim)': True,
         'step scalp_4000x32 / scalp_1000x32 <= 4.5': True,
         'step scalp_4000x32_volume / scalp_1000x32_volume <= 4.5': False,
         '10000x16 (volume): steps/s >= 30 (moonshot)': True,

@@ -790,8 +790,7 @@ def check_targets(report):
 
     mid = scenes.get('scalp_1000x32')
     if mid:
-        add('step at 1000x32, median ms <= 16.7', mid['step_ms_median'], 16.7)
-        add('step at 1000x32, median ms <= 8 (aim)', mid['step_ms_median'], 8.0)
+        add('step at 1000x32 (pairs), median ms <= 16.7', mid['step_ms_median'], 16.7)
         add('PointCloud2 at 1000x32, median ms <= 2', mid['messages_ms']['point_cloud'], 2.0)
         add('MarkerArray at 1000x32, median ms <= 3', mid['messages_ms']['marker_array'], 3.0)
         if mid.get('ratios'):
@@ -806,6 +805,9 @@ def check_targets(report):
         scene = scenes.get(f'scalp_1000x32_{path}')
         if scene:
             add(f'step at 1000x32 ({path}), median ms <= 16.7', scene['step_ms_median'], 16.7)
+    default = scenes.get('scalp_1000x32_packing')        # the node's default path
+    if default:
+        add('step at 1000x32 (packing), median ms <= 8 (aim)', default['step_ms_median'], 8.0)
     for ratio, value in report.get('scaling', {}).items():
         add(f'step {ratio} <= 4.5', value, 4.5)
     for path in ('volume', 'packing'):
