@@ -111,7 +111,9 @@ def test_targets_pass_and_fail_on_the_issue_limits():
     moonshot = {'name': 'scalp_10000x16_volume', 'step_ms_median': 30.0}
     default = {'name': 'scalp_1000x32_packing', 'step_ms_median': 7.5}
     node = {'strands': 1000, 'particles_per_strand': 32, 'steps_per_second_median': 57.5,
-            'rss_mb_max': 420.0, 'warm_first_message_s': None}
+            'rss_mb_max': 420.0, 'warm_first_message_s': None,
+            'shipped': {'strands': 1000, 'particles_per_strand': 12, 'cores': 2,
+                        'steps_per_second_median': 56.0, 'cpu_percent': 120.0}}
     report = {'scenes': [scene, big, volume, moonshot, default],
               'scaling': {'scalp_4000x32 / scalp_1000x32': 4.0,
                           'scalp_4000x32_volume / scalp_1000x32_volume': 4.6}, 'node': node}
@@ -131,6 +133,8 @@ def test_targets_pass_and_fail_on_the_issue_limits():
         'node at 1000x32, 60 Hz, publishing: steps/s (median) >= 57': True,
         'node RSS, max MB <= 400': False,
         'node first message, warm cache, s <= 5': False,      # measured nothing: fails
+        'node as shipped (1000x12, soaked), 60 Hz: steps/s (median) >= 57': False,
+        'node as shipped: CPU % <= 140 (30 % of the cores left)': True,
     }
     assert bench.check_targets({'scenes': []}) == []
 
@@ -366,3 +370,17 @@ def test_cpu_model_names_the_generation_of_the_first_processor(tmp_path):
     info.write_text('processor\t: 0\nmodel name\t: Some CPU\n\n')
     assert bench.cpu_model(str(info)) == 'Some CPU'
     assert bench.cpu_model(str(tmp_path / 'absent')) == ''
+
+
+def test_the_node_as_shipped_is_tabled_with_the_cores_it_leaves(quick_report):
+    node = {'strands': 200, 'particles_per_strand': 16, 'rate_hz': 60.0, 'substeps': 1,
+            'rerun_mode': 'none', 'steps_per_second_median': 59.0,
+            'shipped': {'strands': 1000, 'particles_per_strand': 12, 'rate_hz': 60.0,
+                        'substeps': 1, 'rerun_mode': 'file', 'config': 'wethair.yaml',
+                        'cores': 2, 'steps_per_second_median': 58.4, 'cpu_percent': 90.0,
+                        'measured_s': 30.0}}
+    text = bench.markdown({**quick_report, 'node': node})
+    section = text.split('#### The node as shipped')[1].split('####')[0]
+    assert '--params-file config/wethair.yaml' in section and '1000 x 12' in section
+    # 90 % of one core on two cores leaves 55 % of them.
+    assert '| 58.4, n/a | n/a | n/a | n/a | 90 | 55 | n/a | n/a |' in section

@@ -63,6 +63,7 @@ from ..sim.neighbours import SpatialHash
 from ..sim.simulator import HairSimulator
 
 REPO = pathlib.Path(__file__).resolve().parents[2]
+SHIPPED_CONFIG = REPO / 'config' / 'wethair.yaml'
 DT = 1.0 / 60.0
 NEIGHBOUR_STAGES = ('cohesion', 'neighbours', 'density')
 MIN_TIMED_STEPS = 3          # a time budget never cuts a measurement below this
@@ -145,6 +146,7 @@ class Settings:
         self.node_scene = (200, 16) if q else (1000, 32)
         self.node_seconds = args.node_seconds if args.node_seconds is not None else (
             5.0 if q else 30.0)
+        self.shipped_node = not q           # the node on config/wethair.yaml as well
 
 
 # ------------------------------------------------------------------------------------------
@@ -543,10 +545,11 @@ def _ros_env(domain_id, log_dir, numba_cache=None, threads=None):
 class NodeRun:
     """``python -m wethair_ros.node`` in a subprocess, with a probe counting its output."""
 
-    def __init__(self, probe, domain_id, params, tmpdir, numba_cache=None, threads=None):
+    def __init__(self, probe, domain_id, params, tmpdir, numba_cache=None, threads=None,
+                 params_file=None):
         self.probe = probe
         self.log_path = os.path.join(tmpdir, f'node_{time.monotonic_ns()}.log')
-        args = []
+        args = ['--params-file', str(params_file)] if params_file else []   # -p wins over it
         for key, value in params.items():
             value = ('true' if value else 'false') if isinstance(value, bool) else value
             args += ['-p', f'{key}:={value}']
@@ -714,6 +717,23 @@ def _measure_running(run, probe, seconds):
     }
 
 
+def _warm_run(probe, domain_id, params, tmpdir, threads, seconds, params_file=None):
+    """A node started with its kernels cached: first message, then ``seconds`` measured."""
+    result = {}
+    run = NodeRun(probe, domain_id, params, tmpdir, threads=threads, params_file=params_file)
+    try:
+        first = run.wait_first_message(120.0)
+        if first is None:
+            raise RuntimeError('the node published nothing:\n'
+                               + pathlib.Path(run.log_path).read_text()[-3000:])
+        result['warm_first_message_s'] = first
+        result['warm_kernels_ready_s'] = run.kernels_ready_s()
+        result.update(_measure_running(run, probe, seconds))
+    finally:
+        result['exit_code'] = run.stop()
+    return result
+
+
 def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, overrides=None):
     """The node at ``settings.node_scene`` and 60 Hz: rate, CPU, memory, start-up times.
 
@@ -721,7 +741,8 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, ov
 
     First a warm start (kernels cached by this process), measured for ``node_seconds`` while
     it publishes hair/points every step and hair/markers every second step; then, unless
-    ``cold`` is false, a start with an empty ``NUMBA_CACHE_DIR`` (everything compiled).
+    ``cold`` is false, a start with an empty ``NUMBA_CACHE_DIR`` (everything compiled). In a
+    full run also the node as shipped (``config/wethair.yaml``, soaked), under ``shipped``.
     """
     strands, m = settings.node_scene
     params = {**{k: v for k, v in scalp(strands, m).items() if k not in PAIRS},
@@ -740,17 +761,13 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, ov
     player = _start_player(probe, domain_id, tmpdir)
     try:
         _log(f'[node] warm start, then {settings.node_seconds:g} s at 60 Hz')
-        run = NodeRun(probe, domain_id, params, tmpdir, threads=threads)
-        try:
-            first = run.wait_first_message(120.0)
-            if first is None:
-                raise RuntimeError('the node published nothing:\n'
-                                   + pathlib.Path(run.log_path).read_text()[-3000:])
-            result['warm_first_message_s'] = first
-            result['warm_kernels_ready_s'] = run.kernels_ready_s()
-            result.update(_measure_running(run, probe, settings.node_seconds))
-        finally:
-            result['exit_code'] = run.stop()
+        result.update(_warm_run(probe, domain_id, params, tmpdir, threads,
+                                settings.node_seconds))
+        if settings.shipped_node:
+            _log(f'[node] as shipped ({SHIPPED_CONFIG.name}, soaked), '
+                 f'{settings.node_seconds:g} s')
+            result['shipped'] = measure_shipped(probe, domain_id, tmpdir, threads,
+                                                settings.node_seconds)
         if cold:
             cache = tempfile.mkdtemp(prefix='wethair_numba_cold_', dir=tmpdir)
             _log('[node] cold start (empty NUMBA_CACHE_DIR: every kernel compiled)')
@@ -765,6 +782,24 @@ def measure_node(settings, domain_id, rerun_mode, cold, tmpdir, threads=None, ov
     finally:
         _stop_player(player)
         probe.close()
+    return result
+
+
+def measure_shipped(probe, domain_id, tmpdir, threads, seconds):
+    """The node as a user starts it, on ``config/wethair.yaml``, with the hair soaked.
+
+    Its default scene and rate, Rerun as configured (into ``tmpdir``); only the wetness is
+    set, to 1, the hardest case of the shipped scene. What it leaves of the cores is checked.
+    """
+    values = parameters.defaults()
+    result = {'strands': values['groom.strands'],
+              'particles_per_strand': values['groom.particles_per_strand'],
+              'rate_hz': values['rate_hz'], 'substeps': values['substeps'],
+              'rerun_mode': values['rerun.mode'], 'config': SHIPPED_CONFIG.name,
+              'cores': os.cpu_count() or 1}
+    params = {'wetness.initial': 1.0, 'rerun.path': os.path.join(tmpdir, 'shipped.rrd')}
+    result.update(_warm_run(probe, domain_id, params, tmpdir, threads, seconds,
+                            params_file=SHIPPED_CONFIG))
     return result
 
 
@@ -821,6 +856,13 @@ def check_targets(report):
             node.get('steps_per_second_median'), 57.0, at_most=False)
         add('node RSS, max MB <= 400', node.get('rss_mb_max'), 400.0)
         add('node first message, warm cache, s <= 5', node.get('warm_first_message_s'), 5.0)
+    shipped = (node or {}).get('shipped')
+    if shipped:
+        scene = f"{shipped['strands']}x{shipped['particles_per_strand']}"
+        add(f'node as shipped ({scene}, soaked), 60 Hz: steps/s (median) >= 57',
+            shipped.get('steps_per_second_median'), 57.0, at_most=False)
+        add(f"node as shipped: CPU % <= {70 * shipped['cores']} (30 % of the cores left)",
+            shipped.get('cpu_percent'), 70.0 * shipped['cores'])
     return rows
 
 
@@ -999,6 +1041,30 @@ def markdown(report):
             f"{_fmt(node.get('warm_kernels_ready_s'), digits=1)} | "
             f"{_fmt(node.get('cold_first_message_s'), digits=1)} | "
             f"{_fmt(node.get('cold_kernels_ready_s'), digits=1)} |")
+    shipped = (node or {}).get('shipped')
+    if shipped:
+        lines += _section(report, 'The node as shipped',
+                          f"`python -m wethair_ros.node --ros-args --params-file "
+                          f"config/{shipped['config']}` ({shipped['strands']} x "
+                          f"{shipped['particles_per_strand']}, {shipped['rate_hz']:g} Hz in "
+                          f"{_substeps(shipped['substeps'])} a step, Rerun "
+                          f"{shipped['rerun_mode']}), soaked (`wetness.initial: 1.0`), "
+                          'driven by the pose player (shake), measured '
+                          f"{shipped.get('measured_s', 0):.0f} s. CPU %: of one core; the "
+                          f"{shipped['cores']} cores are {100 * shipped['cores']} %.")
+        lines += ['| steps/s (median, min) | points/s | markers/s | step ms | CPU % | '
+                  'cores left % | RSS MB (max) | first message, warm (s) |', '|---' * 8 + '|']
+        left = (None if shipped.get('cpu_percent') is None
+                else 100.0 - shipped['cpu_percent'] / shipped['cores'])
+        lines.append(
+            f"| {_fmt(shipped.get('steps_per_second_median'), digits=1)}, "
+            f"{_fmt(shipped.get('steps_per_second_min'), digits=1)} | "
+            f"{_fmt(shipped.get('points_per_second'), digits=1)} | "
+            f"{_fmt(shipped.get('markers_per_second'), digits=1)} | "
+            f"{_fmt(shipped.get('diagnostics_step_ms_median'))} | "
+            f"{_fmt(shipped.get('cpu_percent'), digits=0)} | {_fmt(left, digits=0)} | "
+            f"{_fmt(shipped.get('rss_mb_max'), digits=0)} | "
+            f"{_fmt(shipped.get('warm_first_message_s'))} |")
     if report.get('targets'):
         lines += _section(report, 'Targets')
         lines += ['| target | measured | result |', '|---|---|---|']

@@ -19,6 +19,31 @@ import time
 from wethair_ros.tools.processes import child_env, cpu_seconds, stop_process
 
 
+def summarise(log, wall):
+    """What the node's ``log`` tells a user: its summary, the rate it held, its warnings.
+
+    ``wall``: seconds the pose player ran. Of the warnings, the last of each kind (the same
+    text but for its numbers), at most three.
+    """
+    lines = []
+    summary = re.search(r'\] \[wethair\]: ((\d+) steps, .*)', log)
+    lines.append(summary.group(1) if summary else 'the node printed no summary')
+    asked = re.search(r'simulating .* at ([0-9.]+) Hz', log)
+    if summary and asked and wall > 0.0:
+        # Steps from 'simulating' to the stop, over the time the player ran: a close estimate.
+        lines.append(f'{int(summary.group(2)) / wall:.0f} steps/s of the {asked.group(1)} Hz '
+                     'asked')
+    latest = {}
+    for line in log.splitlines():
+        if '[WARN]' in line:
+            said = line.split(']: ', 1)[-1]
+            kind = re.sub(r'[0-9.]+', '#', said)
+            latest.pop(kind, None)              # re-inserted: ordered by the last one
+            latest[kind] = said
+    lines += [f'the node warned: {said}' for said in list(latest.values())[-3:]]
+    return lines
+
+
 def main(argv=None):
     """Run the demo; returns the exit status."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -63,8 +88,8 @@ def main(argv=None):
         player_status = stop_process(player, 20.0)
         node_status = stop_process(node, 20.0)
     text = pathlib.Path(log.name).read_text()
-    summary = re.search(r'\] \[wethair\]: (\d+ steps, .*)', text)
-    print('demo: ' + (summary.group(1) if summary else 'the node printed no summary'))
+    for line in summarise(text, wall):
+        print(f'demo: {line}')
     if cpu_used is not None and cpu_used >= 0.0:
         cores = os.cpu_count() or 1
         left = 100 * (1 - cpu_used / (wall * cores))
