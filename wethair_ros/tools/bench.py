@@ -1213,6 +1213,11 @@ def run(args, command='python -m wethair_ros.tools.bench'):
               'dt_s': DT, 'substeps': SUBSTEPS, 'scenes': []}
     with tempfile.TemporaryDirectory(prefix='wethair_bench_') as tmpdir:
         if not args.node_only:
+            # Every kernel compiled (or loaded) first: one a scene first calls late (the water
+            # exchange, a rebuild) would otherwise compile inside its timed steps, seconds on
+            # a cold cache (a new clone), when its warm-up had run out of time before.
+            _log('warming the numba cache')
+            warm_numba_cache()
             scaled = {name for pair in SCALING for name in pair}
             kept = {}       # the scaling ratios' scenes, timed again side by side at the end
             for name, (params, motion) in pick_scenes(args).items():
