@@ -122,6 +122,9 @@ def test_a_step_takes_the_substeps_the_real_time_needs(context, monkeypatch):
         Parameter(k, value=v) for k, v in {**SCENE, 'max_step': 0.25}.items()])
     try:
         clock = FakeClock(node, monkeypatch)
+        # A fast machine: every substep affordable (a slow one caps them, the next test).
+        ticks = iter(range(10 ** 9))
+        monkeypatch.setattr(node_module.time, 'perf_counter', lambda: next(ticks) * 1e-6)
         node._last_tick = START
         taken = []
         step = node.sim.step

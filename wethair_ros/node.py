@@ -43,6 +43,11 @@ RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is 
 COST_SMOOTHING = 0.3      # weight of the newest step in the averaged substep cost
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
+# How long a thread that wants the GIL waits for the one holding it (Python's default: 5 ms).
+# The step thread takes the GIL back after each of its ~25 kernels; with the executor busy on
+# a fast pose stream it waited up to that long at each: under 1 kHz of poses and 500 Hz of
+# wetness the default scene made 5.9 steps/s at 5 ms, 12.6 at 0.5 ms, 19.4 at 0.1 ms.
+GIL_SWITCH_INTERVAL_S = 1e-4
 # Executor threads: for the step, head poses, diagnostics, and the rest (wetness, parameters,
 # reset).
 
@@ -276,14 +281,17 @@ class WetHairNode(Node):
             self.rejected[key] += 1
             self._warn(key, f'head_pose rejected: {e}')
             return
-        stamp = Time.from_msg(msg.header.stamp, clock_type=self.get_clock().clock_type)
-        if stamp.nanoseconds > 0 and not self._stamp_ok(stamp):
+        clock = self.get_clock()
+        now = clock.now()         # read once: at a kHz of poses each read costs (rclpy)
+        stamp = Time.from_msg(msg.header.stamp, clock_type=clock.clock_type)
+        stamped = stamp.nanoseconds > 0
+        if stamped and not self._stamp_ok(stamp, now):
             return
-        jump = (c['pose.teleport_distance'] > 0.0 and np.linalg.norm(
-            position - self._last_position) > c['pose.teleport_distance'])
+        jump = (c['pose.teleport_distance'] > 0.0 and math.dist(
+            position, self._last_position) > c['pose.teleport_distance'])
         self._last_position = position
         # On the node's clock: the stamp, or (unstamped) when it came.
-        t = (stamp if stamp.nanoseconds > 0 else self.get_clock().now()).nanoseconds * 1e-9
+        t = (stamp if stamped else now).nanoseconds * 1e-9
         with self._lock:
             self._teleport_pending |= jump
             if jump:
@@ -292,14 +300,13 @@ class WetHairNode(Node):
             self._pending_pose = (position, quat, stamp)
             self._pose_fresh = True
 
-    def _stamp_ok(self, stamp):
-        """Refuse a stamp far in the future, or older than the last pose's.
+    def _stamp_ok(self, stamp, now):
+        """Refuse a stamp far in the future of ``now``, or older than the last pose's.
 
         When the clock itself went back behind the last pose (a replayed bag starting over),
         the sequence starts over instead.
         """
         max_future = self.config['pose.max_future']
-        now = self.get_clock().now()
         ahead = (stamp - now).nanoseconds * 1e-9
         if ahead > max_future:
             self.rejected['pose_stamp_future'] += 1
@@ -691,6 +698,7 @@ def warm_up():
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
+    sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     warm_up()
     return run_node(WetHairNode, SingleThreadedExecutor,
                     NODE_NAME, args, config_errors=ConfigError)

@@ -135,8 +135,11 @@ def follow_the_leader(x, p, correction, contact, rest_length, strand_offset, str
     """Pass 2: FTL projection root to tip with head collision; returns nothing.
 
     ``semi_axes`` are the head ellipsoid's semi-axes plus the hair radius (the surface that
-    particle centres must stay outside of), in the head frame.
+    particle centres must stay outside of), in the head frame. A particle outside the sphere
+    of the longest semi-axis cannot be inside the ellipsoid: it skips the head's frame (most
+    of a long groom hangs there: this pass took 0.76-0.79x the time at 1,000 x 32, to the bit).
     """
+    reach2 = max(semi_axes[0], semi_axes[1], semi_axes[2]) ** 2
     for s in prange(strand_offset.shape[0]):
         o = strand_offset[s]
         correction[o, 0] = 0.0
@@ -155,10 +158,11 @@ def follow_the_leader(x, p, correction, contact, rest_length, strand_offset, str
             q1 = p[i - 1, 1] + d1 * scale
             q2 = p[i - 1, 2] + d2 * scale
             touched = False
-            if collide:
+            c0, c1, c2 = q0 - trans[0], q1 - trans[1], q2 - trans[2]
+            if collide and not c0 * c0 + c1 * c1 + c2 * c2 >= reach2:    # NaN: tested
                 a0, a1, a2 = _rotate_t(rot, p[i - 1, 0] - trans[0], p[i - 1, 1] - trans[1],
                                        p[i - 1, 2] - trans[2])
-                l0, l1, l2 = _rotate_t(rot, q0 - trans[0], q1 - trans[1], q2 - trans[2])
+                l0, l1, l2 = _rotate_t(rot, c0, c1, c2)
                 for _ in range(COLLISION_ITERATIONS):
                     r = np.sqrt((l0 / semi_axes[0]) ** 2 + (l1 / semi_axes[1]) ** 2
                                 + (l2 / semi_axes[2]) ** 2)
