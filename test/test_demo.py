@@ -14,16 +14,17 @@ LOG = '''\
 
 
 def test_the_demo_reports_the_rate_held_against_the_rate_asked():
-    lines = summarise(LOG, wall=20.0)
+    lines = summarise(LOG, simulating=20.0)
     assert lines[0] == '940 steps, 17.88 ms per step, 13328 particles'
     assert lines[1] == '47 steps/s of the 60 Hz asked'
 
 
 def test_the_demo_shows_the_last_warning_of_each_kind_in_order():
-    warned = [line for line in summarise(LOG, wall=20.0) if line.startswith('the node warned')]
+    lines = summarise(LOG, simulating=20.0)
+    warned = [line for line in lines if line.startswith('the node warned')]
     assert warned == ['the node warned: head_pose rejected: quaternion of zero length',
                       'the node warned: 47.0 steps/s, below rate_hz 60 (a step takes 18.3 ms)']
 
 
 def test_a_node_that_said_nothing_is_reported_as_such():
-    assert summarise('', wall=20.0) == ['the node printed no summary']
+    assert summarise('', simulating=20.0) == ['the node printed no summary']

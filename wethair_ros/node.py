@@ -585,10 +585,12 @@ class WetHairNode(Node):
         # The fully qualified name: namespaced instances must not merge in an aggregator.
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: wet hair simulation',
                                   hardware_id=self.get_fully_qualified_name())
-        # A step longer than the period, or (after the start-up period) too few steps: the
-        # machine is too slow or too busy for this scene at this rate.
-        slow = mean_ms > period_ms or (
-            self._windows > 1 and rate < (1.0 - RATE_TOLERANCE) * rate_hz)
+        # After the start-up period (its first steps touch memory and load kernels for the
+        # first time: on a 2-core AMD EPYC the default scene's took 16.8 ms a step, then
+        # 10.2), a step longer than the period or too few steps: the machine is too slow or
+        # too busy for this scene at this rate.
+        slow = self._windows > 1 and (
+            mean_ms > period_ms or rate < (1.0 - RATE_TOLERANCE) * rate_hz)
         ratio = w['simulated'] / elapsed
         if slow:
             self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '

@@ -19,20 +19,20 @@ import time
 from wethair_ros.tools.processes import child_env, cpu_seconds, stop_process
 
 
-def summarise(log, wall):
+def summarise(log, simulating):
     """What the node's ``log`` tells a user: its summary, the rate it held, its warnings.
 
-    ``wall``: seconds the pose player ran. Of the warnings, the last of each kind (the same
-    text but for its numbers), at most three.
+    ``simulating``: seconds from the node's 'simulating' line to its exit. Of the warnings,
+    the last of each kind (the same text but for its numbers), at most three.
     """
     lines = []
     summary = re.search(r'\] \[wethair\]: ((\d+) steps, .*)', log)
     lines.append(summary.group(1) if summary else 'the node printed no summary')
     asked = re.search(r'simulating .* at ([0-9.]+) Hz', log)
-    if summary and asked and wall > 0.0:
-        # Steps from 'simulating' to the stop, over the time the player ran: a close estimate.
-        lines.append(f'{int(summary.group(2)) / wall:.0f} steps/s of the {asked.group(1)} Hz '
-                     'asked')
+    if summary and asked and simulating > 0.0:
+        # Its steps counted from that line to its exit, over that time (polled: a little long).
+        rate = int(summary.group(2)) / simulating
+        lines.append(f'{rate:.0f} steps/s of the {asked.group(1)} Hz asked')
     latest = {}
     for line in log.splitlines():
         if '[WARN]' in line:
@@ -71,8 +71,10 @@ def main(argv=None):
     node = subprocess.Popen(node_cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
     # The node announces itself once its kernels are compiled; start the motion then.
     deadline = time.monotonic() + 180.0
+    simulating_since = None
     while time.monotonic() < deadline and node.poll() is None:
         if 'simulating' in pathlib.Path(log.name).read_text():
+            simulating_since = time.monotonic()
             break
         time.sleep(0.2)
     player = subprocess.Popen(player_cmd, env=env, stdout=subprocess.DEVNULL,
@@ -87,8 +89,9 @@ def main(argv=None):
     finally:
         player_status = stop_process(player, 20.0)
         node_status = stop_process(node, 20.0)
+        simulating = 0.0 if simulating_since is None else time.monotonic() - simulating_since
     text = pathlib.Path(log.name).read_text()
-    for line in summarise(text, wall):
+    for line in summarise(text, simulating):
         print(f'demo: {line}')
     if cpu_used is not None and cpu_used >= 0.0:
         cores = os.cpu_count() or 1
