@@ -383,4 +383,4 @@ def test_the_node_as_shipped_is_tabled_with_the_cores_it_leaves(quick_report):
     section = text.split('#### The node as shipped')[1].split('####')[0]
     assert '--params-file config/wethair.yaml' in section and '1000 x 12' in section
     # 90 % of one core on two cores leaves 55 % of them.
-    assert '| 58.4, n/a | n/a | n/a | n/a | 90 | 55 | n/a | n/a |' in section
+    assert '| 58.4, n/a | n/a | n/a | n/a | 90 | n/a, n/a, n/a | 55 | n/a |' in section

@@ -99,6 +99,7 @@ def exchange_from_pairs(entries, first, second, found, x, radius, contact, satur
                     acc[i] += 1
                     acc[j] += 1
     _sum_slices(counts_acc, n, counts)
+    # A second walk over the same pairs: k_ij needs both ends' counts, complete only now.
     for s in prange(slices):
         acc = water_acc[s]
         acc[:n] = 0.0

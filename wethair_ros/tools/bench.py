@@ -1028,15 +1028,7 @@ def markdown(report):
                   'warm (s) | first message, cold (s) | kernels ready, cold (s) |',
                   '|---' * 10 + '|']
         lines.append(
-            f"| {_fmt(node.get('steps_per_second_median'), digits=1)}, "
-            f"{_fmt(node.get('steps_per_second_min'), digits=1)} | "
-            f"{_fmt(node.get('points_per_second'), digits=1)} | "
-            f"{_fmt(node.get('markers_per_second'), digits=1)} | "
-            f"{_fmt(node.get('diagnostics_step_ms_median'))} | "
-            f"{_fmt(node.get('cpu_percent'), digits=0)} | "
-            f"{_fmt(node.get('rss_mb_start'), digits=0)}, "
-            f"{_fmt(node.get('rss_mb_max'), digits=0)}, "
-            f"{_fmt(node.get('rss_mb_per_minute'))} | "
+            f"| {_running_cells(node)} | {_rss_cell(node)} | "
             f"{_fmt(node.get('warm_first_message_s'))} | "
             f"{_fmt(node.get('warm_kernels_ready_s'), digits=1)} | "
             f"{_fmt(node.get('cold_first_message_s'), digits=1)} | "
@@ -1053,24 +1045,34 @@ def markdown(report):
                           f"{shipped.get('measured_s', 0):.0f} s. CPU %: of one core; the "
                           f"{shipped['cores']} cores are {100 * shipped['cores']} %.")
         lines += ['| steps/s (median, min) | points/s | markers/s | step ms | CPU % | '
-                  'cores left % | RSS MB (max) | first message, warm (s) |', '|---' * 8 + '|']
+                  'RSS MB (start, max, MB/min) | cores left % | first message, warm (s) |',
+                  '|---' * 8 + '|']
         left = (None if shipped.get('cpu_percent') is None
                 else 100.0 - shipped['cpu_percent'] / shipped['cores'])
-        lines.append(
-            f"| {_fmt(shipped.get('steps_per_second_median'), digits=1)}, "
-            f"{_fmt(shipped.get('steps_per_second_min'), digits=1)} | "
-            f"{_fmt(shipped.get('points_per_second'), digits=1)} | "
-            f"{_fmt(shipped.get('markers_per_second'), digits=1)} | "
-            f"{_fmt(shipped.get('diagnostics_step_ms_median'))} | "
-            f"{_fmt(shipped.get('cpu_percent'), digits=0)} | {_fmt(left, digits=0)} | "
-            f"{_fmt(shipped.get('rss_mb_max'), digits=0)} | "
-            f"{_fmt(shipped.get('warm_first_message_s'))} |")
+        lines.append(f"| {_running_cells(shipped)} | {_rss_cell(shipped)} | "
+                     f"{_fmt(left, digits=0)} | {_fmt(shipped.get('warm_first_message_s'))} |")
     if report.get('targets'):
         lines += _section(report, 'Targets')
         lines += ['| target | measured | result |', '|---|---|---|']
         for t in report['targets']:
             lines.append(f"| {t['target']} | {_fmt(t['value'])} | {t['result']} |")
     return '\n'.join(lines)
+
+
+def _running_cells(run):
+    """Table cells of a measured node run: steps/s, points/s, markers/s, step ms, CPU %."""
+    return (f"{_fmt(run.get('steps_per_second_median'), digits=1)}, "
+            f"{_fmt(run.get('steps_per_second_min'), digits=1)} | "
+            f"{_fmt(run.get('points_per_second'), digits=1)} | "
+            f"{_fmt(run.get('markers_per_second'), digits=1)} | "
+            f"{_fmt(run.get('diagnostics_step_ms_median'))} | "
+            f"{_fmt(run.get('cpu_percent'), digits=0)}")
+
+
+def _rss_cell(run):
+    """The resident memory of a node run: start, max, growth per minute."""
+    return (f"{_fmt(run.get('rss_mb_start'), digits=0)}, {_fmt(run.get('rss_mb_max'), digits=0)}"
+            f", {_fmt(run.get('rss_mb_per_minute'))}")
 
 
 def cpu_model(cpuinfo='/proc/cpuinfo'):
