@@ -83,7 +83,10 @@ def test_installed_node_runs_publishes_and_stops_cleanly(workspace, tmp_path):
     try:
         got = []
         probe.node.create_subscription(PointCloud2, '/hair/points', got.append, 1)
-        assert probe.spin_until(lambda: len(got) >= 3, timeout=180.0), \
+        # The install is a new path: numba's cache is cold and the node compiles every kernel
+        # before it opens anything (on a 2-core AMD EPYC of family 23 under the test suite's
+        # load, more than 180 s; about 50 s on a family 26).
+        assert probe.spin_until(lambda: len(got) >= 3, timeout=600.0), \
             (tmp_path / 'node.log').read_text()
         defaults = parameters.defaults()   # the shipped wethair.yaml sets every default
         assert got[-1].width >= defaults['groom.strands'] * defaults['groom.particles_per_strand']
