@@ -509,12 +509,15 @@ def test_poisoned_particles_reset_their_strand_and_nothing_non_finite_is_publish
     try:
         assert spin_node(node, listener, until=lambda: len(listener.clouds) >= 5)
         st = node.sim.state
-        st.x[5 * M + 3] = np.nan                    # strand 5: a NaN in the middle
-        st.x[7 * M + M - 1, 2] = np.inf             # strand 7: an infinite tip
-        st.v[9 * M + 5] = (1e6, 0.0, 0.0)           # strand 9: absurdly fast
-        st.saturation[11 * M + 4] = np.nan          # strand 11: its water
         capfd.readouterr()
-        node._tick()
+        # Under the step lock: a step of the node's own step thread must not take the poison
+        # first (it reset one strand of four there, on a loaded machine).
+        with node._sim_lock:
+            st.x[5 * M + 3] = np.nan                    # strand 5: a NaN in the middle
+            st.x[7 * M + M - 1, 2] = np.inf             # strand 7: an infinite tip
+            st.v[9 * M + 5] = (1e6, 0.0, 0.0)           # strand 9: absurdly fast
+            st.saturation[11 * M + 4] = np.nan          # strand 11: its water
+            node._step()
         assert '4 strand(s) reset to the rest pose' in capfd.readouterr().err
         statuses = capture_statuses(node)
         node._publish_diagnostics()

@@ -70,6 +70,10 @@ def run(context, monkeypatch, step_period, seconds=4.0, **params):
         Parameter(k, value=v) for k, v in {**SCENE, **params}.items()])
     try:
         clock = FakeClock(node, monkeypatch)
+        # A fast machine: every substep affordable, so max_step alone bounds the slow steps
+        # (a slow one caps them at what fits a period: 0.25 instead of 0.3 s per s under load).
+        ticks = iter(range(10 ** 9))
+        monkeypatch.setattr(node_module.time, 'perf_counter', lambda: next(ticks) * 1e-6)
         statuses = []
         node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
         node._last_tick = START
