@@ -12,8 +12,8 @@
     frame_id: "world"
     # DFTL substeps per period 1/rate_hz: a step simulates the real time since the last one in whole substeps of 1/(rate_hz x substeps) range 1 .. 32
     substeps: 1
-    # threads of the simulation kernels (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
-    threads: 0
+    # threads of the simulation kernels. auto: the node times its steps on each count (1 to 4; on more cores 1, 2, 4, ... and all), keeps the fastest, the fewest within 5 %, and times them again every 15 s and when the step cost moves by a quarter (load on shared cores came or went; the physics is the same on any count). A number: that many (0 = all numba has, one per core); fewer leave cores to the rest of the robot range 0 .. 1024
+    threads: "auto"
 
     # two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, or USD by its extension), usd, or bundle (a disc of roots under the head, hanging free: figure 5) one of two_strands | scalp | file | usd | bundle (read-only)
     groom.kind: "scalp"

@@ -76,12 +76,62 @@ class Param:
         return None
 
 
+@dataclass(frozen=True)
+class WordOrIntParam(Param):
+    """A parameter that is one of ``words`` or an integer in ``range``, as ``threads`` is.
+
+    YAML and ROS give either type (the node declares every parameter with dynamic typing),
+    so the default's type does not decide: a word of ``words`` or an int in ``range`` is
+    allowed, and so is a string of digits (a quoted number), which becomes the int.
+    """
+
+    words: Sequence[str] = ()
+
+    @property
+    def type_name(self) -> str:
+        """What it takes, e.g. 'auto or int' (shown where the others show their ROS type)."""
+        return ' or '.join([*self.words, 'int'])
+
+    def coerce(self, value):
+        """A word as it is, an integer (or a string of digits) as an int."""
+        return value if self._is_word(value) else self._integer(value)
+
+    def check(self, value) -> Optional[str]:
+        """Return None when ``value`` is a word or an integer in range, else the reason."""
+        if self._is_word(value):
+            return None
+        number, (lo, hi) = self._integer(value), self.range
+        if number is not None and lo <= number <= hi:
+            return None
+        return (f"parameter '{self.name}' = {value!r} must be {' or '.join(self.words)} or an "
+                f'integer from {lo} to {hi}')
+
+    def _is_word(self, value) -> bool:
+        return isinstance(value, str) and value in self.words
+
+    @staticmethod
+    def _integer(value) -> Optional[int]:
+        """``value`` as an int if it is an integer or a string of digits, else None (bools too)."""
+        if isinstance(value, int) and not isinstance(value, bool):
+            return value
+        if isinstance(value, str) and value.strip().isdecimal():
+            return int(value)
+        return None
+
+
+AUTO = 'auto'   # threads: chosen by measuring the steps (``threads.ThreadTuner``)
 P = Param
 SIM_PARAMETERS = (
     P('substeps', 1, 'DFTL substeps per period 1/rate_hz: a step simulates the real time since '
       'the last one in whole substeps of 1/(rate_hz x substeps)', (1, 32)),
-    P('threads', 0, 'threads of the simulation kernels (0 = all numba has, one per core); fewer '
-      'leave cores to the rest of the robot', (0, 1024)),
+    WordOrIntParam(
+        'threads', AUTO, 'threads of the simulation kernels. auto: the node times its steps on '
+        'each count (1 to 4; on more cores 1, 2, 4, ... and all), keeps the fastest, the '
+        'fewest within 5 %, and times them again every 15 s and when the step cost moves by a '
+        'quarter (load on shared cores came or went; the physics is the same on any count). '
+        'A number: that many (0 = all numba has, one per core); fewer leave cores to the rest '
+        'of the robot',
+        (0, 1024), words=(AUTO,)),
     # --- groom -----------------------------------------------------------------------------
     P('groom.kind', 'scalp', 'two_strands (paper figs. 3-4), scalp (Fibonacci cap), file (.hair, '
       'or USD by its extension), usd, or bundle (a disc of roots under the head, hanging free: '

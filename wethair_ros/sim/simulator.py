@@ -41,9 +41,18 @@ STAGES = ('cohesion', 'saturation', 'dftl', 'neighbours', 'density', 'adaptive')
 
 
 def kernel_threads(requested):
-    """Threads for the kernels: ``requested``, 0 meaning all, at most what numba has."""
+    """Threads for the kernels: ``requested``, 0 or 'auto' meaning all, at most what numba has.
+
+    'auto' is all for the simulator itself: its owner (the node, with a
+    ``threads.ThreadTuner``) may set ``HairSimulator.threads`` to any count from 1 to this
+    before each step. The simulator sets it from the ``threads`` parameter when it is built and
+    when that parameter changes, never when another one does, so a count set between steps
+    holds until the owner or the parameter changes it.
+    """
     available = numba.config.NUMBA_NUM_THREADS
-    return available if requested <= 0 else min(int(requested), available)
+    if requested == 'auto' or requested <= 0:
+        return available
+    return min(int(requested), available)
 
 
 def kernel_runtime():
@@ -186,7 +195,8 @@ class HairSimulator:
         self._rates = rates._replace(
             gravity_flow=rates.gravity_flow * c.dynamics.gravity / 9.81)
         self._collision_axes = self.head.semi_axes + c.groom.hair_radius
-        self.threads = kernel_threads(c.threads)
+        if c.threads != getattr(self, '_threads_parameter', None):  # not on others' changes
+            self.threads, self._threads_parameter = kernel_threads(c.threads), c.threads
         self._collide = bool(self.groom.collide_with_head)
         h = c.density.alpha * st.d0
         method = c.interactions
