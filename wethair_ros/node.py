@@ -31,11 +31,12 @@ from wethair_ros.messages import (build_marker_array_serialized, build_point_clo
 from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_main import exit_on_signal, run_node
 from wethair_ros.ros_params import descriptor
-from wethair_ros.sim import placement as placing, simulator
-from wethair_ros.sim.config import SimConfig
+from wethair_ros.sim import placement as placing, simulator, warm
+from wethair_ros.sim.config import SimConfig, WordOrIntParam
 from wethair_ros.sim.groom import from_config as groom_from_config, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
 from wethair_ros.sim.simulator import HairSimulator
+from wethair_ros.sim.threads import ThreadTuner
 
 NODE_NAME = 'wethair'
 WARN_THROTTLE_S = 5.0
@@ -103,6 +104,7 @@ class WetHairNode(Node):
                                              daemon=True)
         self._last_pose_stamp = None
         self._teleport_pending = False
+        self._warm_pending = False      # a parameter switched to a path not compiled yet
         self._received = {'poses': 0, 'wetness': 0}
         self._max_pose_age = 0.0
 
@@ -151,6 +153,7 @@ class WetHairNode(Node):
             f"{self.config['rate_hz']:g} Hz ({self.config['substeps']} substep"
             f"{'s' if self.config['substeps'] != 1 else ''} a step) in frame "
             f"'{self.config['frame_id']}' on {self.sim.threads} kernel thread(s)")
+        self._tuner = None
         self._check_threads()
         self._check_packing()
         self.step_failed = False
@@ -235,8 +238,11 @@ class WetHairNode(Node):
                                  clock=self._wall)
 
     def _check_threads(self):
+        """A tuner for ``threads: auto``; a warning for more threads than the kernels have."""
         requested = self.config['threads']
-        if requested > self.sim.threads:
+        self._tuner = ThreadTuner(self.sim.threads) if requested == 'auto' else None
+        self._tuned = None          # the count the tuner last settled on, as logged
+        if requested != 'auto' and requested > self.sim.threads:
             self._warn('threads', f'threads = {requested}, but the kernels have '
                        f'{self.sim.threads} (one per core numba found): using {self.sim.threads}')
 
@@ -380,6 +386,7 @@ class WetHairNode(Node):
             self._check_threads()
         if 'collision.packing' in changes or 'interactions' in changes:
             self._check_packing()
+            self._warm_pending = not warm.is_warm(self._simulator_values())
         if 'rerun.decimation' in changes:
             self.rerun.decimation = self.config['rerun.decimation']
         if 'rerun.max_strands' in changes:
@@ -409,8 +416,32 @@ class WetHairNode(Node):
     @_quiet_at_shutdown
     def _tick(self):
         """One step: the real time since the last one, capped at ``max_step``."""
+        if self._warm_pending:
+            self._warm_new_path()
         with self._sim_lock:
             self._step()
+
+    def _simulator_values(self):
+        return parameters.simulator_values(self.config)
+
+    def _warm_new_path(self):
+        """Compile the kernels of a path a parameter just switched to, saying so.
+
+        Between steps, on the step thread: the executor (diagnostics, parameters) goes on,
+        and the time it takes is carried rigidly with the head, as for any late step.
+        """
+        self._warm_pending = False
+        values = self._simulator_values()
+        path = warm.path_of(values)
+        t0 = time.monotonic()
+        self.get_logger().info(
+            f"compiling the kernels of interactions '{path['interactions']}'"
+            + (' with packing' if path['collision.packing'] else '')
+            + ('' if warm.cache_is_warm(values) else
+               f' (first use after an install: about {warm.cold_estimate_s():.0f} s)')
+            + ': the hair is carried with the head meanwhile')
+        warm.warm_up(values)
+        self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
 
     def _step(self):
         now = time.monotonic()
@@ -434,7 +465,11 @@ class WetHairNode(Node):
         self._follow_poses(dt, behind, substeps)
         resets, clipped = self.sim.strand_resets, self.sim.volume_clipped
         started = time.perf_counter()
+        if self._tuner is not None:
+            self.sim.threads = self._tuner.threads_for_next_step()
         self.sim.step(dt, substeps)
+        if self._tuner is not None:
+            self._record_threads(substeps)
         if self.sim.strand_resets > resets:
             self._warn('strand_reset', f'{self.sim.strand_resets - resets} strand(s) reset to '
                        'the rest pose: a particle was not finite or faster than '
@@ -456,6 +491,14 @@ class WetHairNode(Node):
         with self._lock:
             self._window['publish_ms'] += (time.perf_counter() - published) * 1e3
         self._measure_substep(time.perf_counter() - started, substeps)
+
+    def _record_threads(self, substeps):
+        """The step's cost to the tuner; its choice to the log when it changes."""
+        tuner = self._tuner
+        tuner.record(self.sim.threads, self.sim.step_ms * 1e-3, substeps)
+        if tuner.chosen is not None and tuner.chosen != self._tuned:
+            self._tuned = tuner.chosen
+            self.get_logger().info(f'kernel threads {tuner.describe()}')
 
     def _affordable_substeps(self):
         """Substeps a step may take: as many as fit in one period at the measured cost.
@@ -621,6 +664,8 @@ class WetHairNode(Node):
                   'poses_per_second': received['poses'] / elapsed,
                   'wetness_per_second': received['wetness'] / elapsed,
                   'pose_age_ms': 1e3 * pose_age, 'render_ms': stats['render_ms']}
+        if self._tuner is not None:
+            values.update(self._tuner.diagnostics)
         values.update({f'stage_ms.{k}': v for k, v in stats['stage_ms'].items()})
         values.update({f'rejected.{k}': v for k, v in self.rejected.items()})
         status.values = [KeyValue(key=k, value=_fmt(v)) for k, v in values.items()]
@@ -668,7 +713,9 @@ def _allowed(param):
 def _reason(param, value):
     """Why ``value`` is not allowed for ``param`` (None if it is), with a hint for YAML."""
     reason = param.check(value)
-    if reason is not None and isinstance(param.default, str) and not isinstance(value, str):
+    takes_ints = isinstance(param, WordOrIntParam) and not isinstance(value, bool)
+    if (reason is not None and isinstance(param.default, str) and not isinstance(value, str)
+            and not takes_ints):
         reason += (' (YAML reads unquoted yes/no/on/off/y/n/true/false as a bool and a bare '
                    'number as a number: quote the string)')
     return reason
@@ -680,15 +727,50 @@ def _fmt(value):
     return str(value)
 
 
-def warm_up():
-    """Compile (or load from numba's cache) every kernel the node runs, before it opens anything.
+def configured_values(args=None):
+    """The simulator's parameters as the node will read them, before it starts.
 
-    Seconds from the cache, minutes on a cold one: the simulator's, then the messages'.
+    From a throwaway context and node of the same name and arguments (parameter files,
+    ``-p``, remaps, wildcards: rcl's own parsing), with rclpy's signal handlers left alone.
+    Only what the command line sets; the rest are the table's defaults.
+    """
+    from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
+    context = Context()
+    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        probe = Node(NODE_NAME, context=context, enable_rosout=False,
+                     start_parameter_services=False)
+        overrides = {name: p.value for name, p in probe._parameter_overrides.items()}
+        probe.destroy_node()
+    finally:
+        context.try_shutdown()
+    values = {}
+    for name, value in overrides.items():
+        param = parameters.BY_NAME.get(name)
+        if param is not None and param.check(value) is None:
+            values[name] = param.coerce(value)      # the node itself refuses a bad one
+    return parameters.simulator_values(values)
+
+
+def warm_up(values=None):
+    """Compile (or load from numba's cache) the kernels the node runs, before it opens anything.
+
+    The configured path's only (``sim/warm.py``; another compiles when a parameter switches
+    to it), on two processes: seconds from the cache, longer on a cold one (the first start
+    after an install), which the log announces. Then the messages' builders.
     """
     log = rclpy.logging.get_logger(NODE_NAME)
-    log.info('compiling the numba kernels (seconds on the first run, then cached) ...')
+    path = warm.path_of(values)
+    what = (f"interactions '{path['interactions']}'"
+            + (' with packing' if path['collision.packing'] else ''))
+    if warm.cache_is_warm(values):
+        log.info(f'loading the numba kernels of {what} from the cache ...')
+    else:
+        log.info(f'compiling the numba kernels of {what}: the first start after an install, '
+                 f'about {warm.cold_estimate_s():.0f} s on this machine (then cached) ...')
     t0 = time.monotonic()
-    tiny = simulator.warm_up()
+    tiny = warm.warm_up_in_parallel(values)
     build_point_cloud(tiny.output, TimeMsg(), NODE_NAME)
     build_marker_array_serialized(tiny.output, TimeMsg(), NODE_NAME, max_strands=1)
     # Render strands are float32: the marker kernels of that type are others.
@@ -701,7 +783,7 @@ def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
-    warm_up()
+    warm_up(configured_values(args))
     return run_node(WetHairNode, SingleThreadedExecutor,
                     NODE_NAME, args, config_errors=ConfigError)
 

@@ -12,7 +12,6 @@ Data flows one way: inputs (head pose, wetness target, parameters) -> state -> o
 """
 
 import contextlib
-import math
 import time
 
 import numba
@@ -27,7 +26,7 @@ from .groom import from_config as groom_from_config
 from .head import Head
 from .model import HairModel
 from .render_strands import RenderStrands
-from .exchange import exchange_time, MAX_PERIOD, WaterExchange
+from .exchange import exchange_time, WaterExchange
 from .saturation import SaturationPass, WetnessRates
 from .separation import BRIDGE_GAIN, StrandSeparation
 from .state import HairState
@@ -449,35 +448,3 @@ class HairSimulator:
         """World positions of the roots' head-frame anchors under the current pose."""
         st = self.state
         return self.head.to_world(st.rest_local[st.strand_offset])
-
-
-# Every way strands interact (each calls other kernels): pairs, the volume with the minimum
-# distance, the volume alone.
-WARM_UP_PATHS = ({'interactions': 'pairs', 'collision.packing': False},
-                 {'interactions': 'volume', 'collision.packing': False},
-                 {'interactions': 'volume', 'collision.packing': True})
-
-
-def warm_up(params=None):
-    """Compile (or load from numba's cache) the kernels of every pass, on a tiny scene.
-
-    Kernels are compiled per argument type, not size or value, so this is all a real groom
-    needs; which ones a run calls depends only on the passes that run. A dry first step skips
-    cohesion and the water exchange, and still hair skips the head collision and refinement:
-    two soaked strands thick enough to touch, on a turning head, run them all, in each way
-    strands interact (``WARM_UP_PATHS``), with render strands, then carry the hair rigidly
-    (``carry_to``, what a node behind real time calls). Otherwise they would compile in
-    the middle of a run (seconds each on a cold cache). Returns the last tiny simulator, for
-    warming what reads its output.
-    """
-    for path in WARM_UP_PATHS:
-        tiny = HairSimulator({**(params or {}), 'groom.kind': 'two_strands',
-                              'groom.particles_per_strand': 9, 'groom.hair_radius': 0.004,
-                              'wetness.initial': 1.0, 'adaptive.enabled': True,
-                              'render.strands_per_guide': 2, **path})
-        for k in range(math.ceil(MAX_PERIOD * 60.0) + 1):   # one water exchange at least
-            angle = 0.3 * (k + 1)
-            tiny.set_head_pose(np.zeros(3), np.array([0.0, np.sin(angle), 0.0, np.cos(angle)]))
-            tiny.step(1.0 / 60.0)
-        tiny.carry_to(np.zeros(3), np.array([0.0, 0.0, 0.0, 1.0]))   # a node behind real time
-    return tiny
