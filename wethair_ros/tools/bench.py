@@ -53,7 +53,7 @@ import tracemalloc
 
 import numpy as np
 
-from . import baselines
+from . import baselines, bench_robot
 from .. import parameters
 from ..interface import diagnostic_values
 from .processes import child_env, cpu_seconds, stop_process
@@ -147,6 +147,8 @@ class Settings:
         self.node_seconds = args.node_seconds if args.node_seconds is not None else (
             5.0 if q else 30.0)
         self.shipped_node = not q           # the node on config/wethair.yaml as well
+        self.robot_seconds = args.robot_seconds if args.robot_seconds is not None else (
+            4.0 if q else 20.0)
 
 
 # ------------------------------------------------------------------------------------------
@@ -702,6 +704,9 @@ def _measure_running(run, probe, seconds):
     diag = [v for t, v in probe.diagnostics if t0 + 1.5 <= t <= t1]   # full windows only
     rates = [v['steps_per_second'] for v in diag]
     step_ms = [v['step_ms'] for v in diag if 'step_ms' in v]
+    ratios = [v['sim_time_ratio'] for v in diag if 'sim_time_ratio' in v]
+    publish_ms = [v['publish_ms'] for v in diag if 'publish_ms' in v]
+    chosen = [v['threads.chosen'] for v in diag if v.get('threads.chosen')]
     rss_t = np.array([t for t, _ in rss]) - t0
     rss_mb = np.array([r for _, r in rss])
     slope = float(np.polyfit(rss_t, rss_mb, 1)[0] * 60.0) if len(rss) > 2 else 0.0
@@ -711,6 +716,9 @@ def _measure_running(run, probe, seconds):
         'steps_per_second_median': float(np.median(rates)) if rates else None,
         'steps_per_second_min': float(np.min(rates)) if rates else None,
         'diagnostics_step_ms_median': float(np.median(step_ms)) if step_ms else None,
+        'sim_time_ratio_median': float(np.median(ratios)) if ratios else None,
+        'publish_ms_median': float(np.median(publish_ms)) if publish_ms else None,
+        'threads_chosen': chosen[-1] if chosen else None,
         'points_per_second': _rate(probe.points, t0, t1),
         'markers_per_second': _rate(probe.markers, t0, t1),
         'cpu_percent': 100.0 * (cpu1 - cpu0) / (t1 - t0),
@@ -858,6 +866,8 @@ def check_targets(report):
             node.get('steps_per_second_median'), 57.0, at_most=False)
         add('node RSS, max MB <= 400', node.get('rss_mb_max'), 400.0)
         add('node first message, warm cache, s <= 5', node.get('warm_first_message_s'), 5.0)
+    if report.get('robot'):
+        bench_robot.robot_targets(report['robot'], add)
     shipped = (node or {}).get('shipped')
     if shipped:
         scene = f"{shipped['strands']}x{shipped['particles_per_strand']}"
@@ -1053,6 +1063,12 @@ def markdown(report):
                 else 100.0 - shipped['cpu_percent'] / shipped['cores'])
         lines.append(f"| {_running_cells(shipped)} | {_rss_cell(shipped)} | "
                      f"{_fmt(left, digits=0)} | {_fmt(shipped.get('warm_first_message_s'))} |")
+    robot = report.get('robot')
+    if robot:
+        lines += _section(report, 'What a robot sees', bench_robot.__doc__.split('\n\n')[1]
+                          .replace('\n', ' ') + f" {robot['seconds']:g} s each; steps/s "
+                          'of the node from its /diagnostics.')
+        lines += bench_robot.markdown_rows(robot)
     if report.get('targets'):
         lines += _section(report, 'Targets')
         lines += ['| target | measured | result |', '|---|---|---|']
@@ -1166,6 +1182,12 @@ def parse_args(argv):
     ap.add_argument('--node-only', action='store_true', help='only measure the node')
     ap.add_argument('--no-cold', action='store_true', help='skip the cold-cache node start '
                     '(always skipped with --quick)')
+    ap.add_argument('--robot', action='store_true', help='what a robot sees (the node as '
+                    'shipped beside its simulator, under load: bench_robot.py); in a full run '
+                    'unless --no-robot')
+    ap.add_argument('--no-robot', action='store_true', help='skip what a robot sees')
+    ap.add_argument('--robot-only', action='store_true', help='only what a robot sees')
+    ap.add_argument('--robot-seconds', type=float, help='each robot condition (20; quick 4)')
     ap.add_argument('--node-seconds', type=float, help='node measurement (default 30; quick 5)')
     ap.add_argument('--node-rerun', default='none', choices=('none', 'file'),
                     help="node's rerun.mode (file: a temporary .rrd)")
@@ -1178,6 +1200,8 @@ def parse_args(argv):
                     help='ROS_DOMAIN_ID of the node measurement (default: $ROS_DOMAIN_ID, '
                     'else a private one)')
     args = ap.parse_args(argv)
+    if args.robot_only:
+        args.node_only = args.no_node = args.robot = True
     try:
         args.node_set = dict(node_parameter(text) for text in args.node_set)
     except ValueError as err:
@@ -1239,6 +1263,11 @@ def run(args, command='python -m wethair_ros.tools.bench'):
             report['node'] = measure_node(settings, args.domain_id, args.node_rerun,
                                           cold=not (args.quick or args.no_cold), tmpdir=tmpdir,
                                           threads=args.threads, overrides=args.node_set)
+        if args.robot or not (args.quick or args.no_robot or args.no_node):
+            _log('[robot] warming the numba cache')
+            warm_numba_cache()
+            report['robot'] = bench_robot.measure_robot(
+                settings, args.domain_id, tmpdir, child_env(args.domain_id, tmpdir))
     report['load_end'] = _load()
     report['wall_s'] = time.monotonic() - t_start
     report['machine'] = _machine()
