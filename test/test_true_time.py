@@ -11,7 +11,6 @@ import types
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
@@ -215,7 +214,7 @@ def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
         step(dt, substeps)
     node.sim.step = slow_step
     node.diag_pub.publish = lambda msg: times.append(time.monotonic())
-    executor = SingleThreadedExecutor(context=context)   # as the node's main()
+    executor = node_module.make_executor(context=context)   # as the node's main()
     executor.add_node(node)
     deadline = time.monotonic() + 3.0
     try:

@@ -26,6 +26,7 @@ from rclpy.node import Node
 from rclpy.time import Time
 
 from wethair_ros import interface, parameters
+from wethair_ros.recording_thread import RecordingThread
 from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
                                   marker_count)
 from wethair_ros.rerun_log import RerunLogger
@@ -145,6 +146,7 @@ class WetHairNode(Node):
         # The recording last: nothing after it can fail the start, so a start that fails
         # leaves an earlier recording as it was, and destroy_node closes any that opened.
         self.rerun = self._open_rerun(groom)
+        self._recording = RecordingThread(self.rerun)     # frames written off the step thread
         counts = self.sim.state.strand_count
         per_strand = (f'x {counts[0]} particles' if counts.min() == counts.max() else
                       f'({counts.min()} to {counts.max()} particles, {counts.sum()} in all)')
@@ -570,11 +572,12 @@ class WetHairNode(Node):
         render = (self.sim.render_output if render_markers or self.rerun.wants_render
                   else None)
         # The recording first: a signal that shuts the context down under this step makes the
-        # publishers fail, and the recording still has every step the summary counts.
+        # publishers fail, and the recording still has every step the summary counts. Its
+        # thread writes the frame while this one goes on.
         if self.rerun.active:
-            self.rerun.log_frame(step, self.sim.sim_time, self.get_clock().now().nanoseconds,
-                                 self.sim.head.position, self.sim.head.quaternion, out,
-                                 self.sim.stats(), render)
+            self._recording.log_frame(
+                step, self.sim.sim_time, self.get_clock().now().nanoseconds,
+                self.sim.head.position, self.sim.head.quaternion, out, self.sim.stats(), render)
         stamp = self.get_clock().now().to_msg()
         frame = c['frame_id']
         if (c['points.decimation'] and step % c['points.decimation'] == 0
@@ -690,7 +693,7 @@ class WetHairNode(Node):
         if self._step_thread.is_alive():
             self._step_thread.join()
         with self._sim_lock:
-            self.rerun.close()
+            self._recording.close()
         super().destroy_node()
         # Not the node's logger: its /rosout publisher may have gone with the context.
         rclpy.logging.get_logger(NODE_NAME).info(self.summary())
@@ -779,13 +782,28 @@ def warm_up(values=None):
              f'(numba: {simulator.kernel_runtime()})')
 
 
+def make_executor(context=None):
+    """The node's executor: rclpy's EventsExecutor, else its SingleThreadedExecutor.
+
+    The EventsExecutor waits and dispatches in C++ and takes the GIL only for the callbacks
+    themselves: under a 1 kHz pose stream the Python executor's own work per message (its wait
+    set, rebuilt in Python for every message) held the GIL the step needs between its kernels
+    and took most of a core (docs/design.md). Experimental in Jazzy's rclpy (7.1); where it is
+    missing, the Python executor.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor(context=context)
+    return EventsExecutor(context=context)
+
+
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     warm_up(configured_values(args))
-    return run_node(WetHairNode, SingleThreadedExecutor,
-                    NODE_NAME, args, config_errors=ConfigError)
+    return run_node(WetHairNode, make_executor, NODE_NAME, args, config_errors=ConfigError)
 
 
 if __name__ == '__main__':

@@ -343,10 +343,23 @@ class RerunLogger:
         ``render`` is the simulator's ``RenderOutput`` (or None): the render strands of the
         drawn guides are logged with them.
         """
+        return self.frame_due() and self.write_frame(
+            step, sim_time, ros_time_ns, head_position, head_quaternion, output, stats, render)
+
+    def frame_due(self):
+        """Count a step; True if it is a ``decimation``-th one (``write_frame`` it then)."""
         if self._rec is None:
             return False
         self._calls += 1
-        if (self._calls - 1) % self.decimation:
+        return (self._calls - 1) % self.decimation == 0
+
+    def write_frame(self, step, sim_time, ros_time_ns, head_position, head_quaternion, output,
+                    stats=None, render=None):
+        """Log a frame now, whatever the decimation (``log_frame``'s arguments); True if done.
+
+        May run on a thread of its own (``recording_thread.RecordingThread``), one at a time.
+        """
+        if self._rec is None:
             return False
         try:
             self._log_frame(step, sim_time, ros_time_ns, head_position, head_quaternion,

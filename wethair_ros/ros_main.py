@@ -50,6 +50,22 @@ def exit_on_signal(node_name):
         signal.signal(signum, handler)
 
 
+def spin(node, executor):
+    """``executor`` runs ``node``'s callbacks until its context shuts down.
+
+    ``spin_once`` in a loop, as ``rclpy.spin`` does, but with a timeout: rclpy's
+    EventsExecutor (7.1) fires no steady-clock timer under its own ``spin()`` and does not
+    return from it on a signal, while ``spin_once`` does both.
+    """
+    executor.add_node(node)
+    try:
+        while node.context.ok():
+            executor.spin_once(timeout_sec=WAKE_PERIOD_S)
+    finally:
+        executor.remove_node(node)
+        executor.shutdown()
+
+
 def run_node(make_node, make_executor, node_name, args=None, config_errors=()):
     """Spin ``make_node()`` with ``make_executor()`` until a signal; return the exit status.
 
@@ -65,7 +81,7 @@ def run_node(make_node, make_executor, node_name, args=None, config_errors=()):
         node = make_node()
         node.create_timer(WAKE_PERIOD_S, lambda: None,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
-        rclpy.spin(node, make_executor())
+        spin(node, make_executor())
     except ExternalShutdownException:
         pass        # a signal (raised by a SingleThreadedExecutor; a MultiThreaded one returns)
     except config_errors as e:
