@@ -40,27 +40,24 @@ a non-finite saturation colours as dry. The finite case costs nothing extra: the
 check every value as they write it (the markers are laid out for all segments first and
 laid out again from the counted finite ones only when a drawn vertex is not finite).
 
-Speed. A Python ``Point`` costs about 1 us to make, and rclpy converts every Point again
-through Python attribute access when a message object is published (about 80 ms for the
-MarkerArray below). So the node publishes ``hair/markers`` as bytes (``Publisher.publish``
-accepts ``bytes``): :func:`build_marker_array_serialized` lays out the small CDR headers in
-Python (from the per-marker vertex counts) and a numba kernel gathers every vertex (float64
-xyz, float32 RGBA palette colour) straight to its final offset, in the ``bytes`` object
-itself (made with ``PyBytes_FromStringAndSize(NULL, n)`` through ctypes; else in a reused
-buffer, then copied once). The exact bytes ``rclpy.serialization.serialize_message`` makes,
-padding zeroed; :func:`_marker_array_cdr_numpy` is the former NumPy gather + join, kept as
-the reference. Measured at 1000 strands x 32 particles soaked and shaking (about 45k points
-with 13k refined, 80k LINE_LIST vertices, a 3.2 MB MarkerArray, a 1.4 MB cloud), on the
-2-core benchmark machine, each call right after a fresh simulation step (as
-``bench.time_messages``), medians over runs: the PointCloud2 in 0.9-1.2 ms (NumPy:
-2.3-3.1 ms) and the serialised MarkerArray in 2.3-2.9 ms (NumPy: 5.5-7 ms), about 2.5x
-faster each; called in a loop with warm caches 0.75 and 1.5 ms (NumPy: 2.0 and 3.5 ms). The
-machine is noisy (the other core was often busy): compare within one run. The marker kernel
-is mostly memory traffic (3.2 MB written); it stays serial because a ``prange`` over the
-markers stalls whenever the other core is busy. :func:`build_marker_array` makes the equal message
-object about 5x faster than the obvious :func:`build_marker_array_reference` (140 ms against
-780 ms), for callers that need an object (tests, tools); it is far too slow to publish every
-frame. numba compiles the kernels once (seconds) and caches them (``cache=True``).
+Speed. A message object needs a Python ``Point`` made per vertex, and rclpy converts every
+Point again through Python attribute access when the object is published: far too slow for
+tens of thousands of vertices every frame. So the node publishes ``hair/markers`` as bytes
+(``Publisher.publish`` accepts ``bytes``): :func:`build_marker_array_serialized` lays out
+the small CDR headers in Python (from the per-marker vertex counts) and a numba kernel
+gathers every vertex (float64 xyz, float32 RGBA palette colour) straight to its final
+offset, in the ``bytes`` object itself (made with ``PyBytes_FromStringAndSize(NULL, n)``
+through ctypes; else in a reused buffer, then copied once). The exact bytes
+``rclpy.serialization.serialize_message`` makes, padding zeroed;
+:func:`_marker_array_cdr_numpy` is the former NumPy gather + join, kept as the reference.
+The kernels write every value once, where the NumPy paths build temporaries and join them;
+the build times are in docs/benchmark.md (Messages), the kernels against the NumPy paths in
+docs/design.md. The marker kernel is mostly memory traffic (megabytes written); it stays
+serial because a ``prange`` over the markers stalls whenever the other core is busy.
+:func:`build_marker_array` makes the equal message object much faster than the obvious
+:func:`build_marker_array_reference`, for callers that need an object (tests, tools); it is
+far too slow to publish every frame. numba compiles the kernels once (seconds) and caches
+them (``cache=True``).
 
 Stamps are ``builtin_interfaces/Time`` (e.g. ``node.get_clock().now().to_msg()``).
 """
@@ -606,8 +603,8 @@ def _fill_line_vertices(positions, n_points, saturation, palette, curve_index, c
     ``_NOT_FINITE`` at a segment with a non-finite end (else such segments are skipped).
     ``positions`` and ``saturation`` are float64, or float32 (render strands; widened exactly).
 
-    Serial on purpose: a ``prange`` over the markers was 20 % faster on an idle 2-core
-    machine, but several times slower whenever the other core was busy.
+    Serial on purpose: a ``prange`` over the markers gains little on idle cores and is
+    several times slower whenever another process holds a core (docs/design.md).
     """
     k = -1
     v = 0
@@ -874,7 +871,7 @@ def build_marker_array(output, stamp, frame_id, head=None, max_strands=1000,
                        line_width=LINE_WIDTH, lifetime=0.0):
     """The hair/markers MarkerArray as a message object (arguments as the serialised form).
 
-    Equal to :func:`build_marker_array_reference`, about 10x faster. Vertices of equal colour
+    Equal to :func:`build_marker_array_reference`, much faster. Vertices of equal colour
     share one ``ColorRGBA`` object: treat the colours as read-only.
     """
     ends, bounds = _line_list(output, max_strands, strands_per_marker)

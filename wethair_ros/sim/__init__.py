@@ -8,8 +8,7 @@ strands), ``saturation`` (water along strands, absorption, drips, drying), ``ada
 
 Every kernel is compiled ``nogil``: a step runs on a thread of its own in the node, and its
 executor thread (poses at 100 Hz, diagnostics) takes the GIL while a kernel runs instead of
-waiting for the kernel to return, or making the step wait for it after (on two shared cores
-no change of the node's rate could be measured either way).
+waiting for the kernel to return, or making the step wait for it after.
 """
 
 import os
@@ -17,8 +16,7 @@ import os
 # numba's parallel kernels run on GNU OpenMP (or on Intel TBB, which numba prefers when the
 # optional `tbb` package is installed: docs/design.md). OpenMP's idle threads spin by default:
 # with anything else on the cores (the node's DDS and executor threads, the rest of a robot) a
-# parallel region then waits for a spinner the OS has descheduled: on 2 shared cores the
-# default scene stepped in 37-83 ms median and 430-640 ms p90 instead of 25.5 / 27 ms with
-# passive waiting. Read when the OpenMP runtime starts (the first parallel kernel), so it must
-# be set before; a value set by the user wins.
+# parallel region then waits for a spinner the OS has descheduled, and on shared cores a step
+# takes several times as long (docs/design.md). Read when the OpenMP runtime starts (the first
+# parallel kernel), so it must be set before; a value set by the user wins.
 os.environ.setdefault('OMP_WAIT_POLICY', 'PASSIVE')

@@ -457,10 +457,11 @@ RHO, SAT_RHO = range(2)
 VOLUME_CHANNELS = 2
 VOLUME_CELL = 0.45        # cells of VOLUME_CELL x eq. 1's support, chosen by measurement
 # The pull fades to 0 where the other strands' hair reaches this fraction of close packing
-# (the pair kernel's pull is 0 at contact); measured: 1.0 and 0.5 left soaked hair moving.
+# (the pair kernel's pull is 0 at contact); 1.0 and 0.5 left soaked hair moving
+# (docs/physics.md).
 PACKED_FRACTION = 0.25
 # collision.packing: past that density a particle moves at most this many R a substep down the
-# gradient; measured: 0.5 kept 12 % of a soaked 4,000 x 32 scalp moving on a still head.
+# gradient; 0.5 kept dense soaked hair moving on a still head (docs/physics.md).
 PACKING_PUSH = 0.1
 
 
@@ -484,7 +485,7 @@ def _gather_gradients(base, weights, field, i, ny, nz):
 
     The field holds ``RHO, SAT_RHO`` interleaved, cells x slowest; each z row of the stencil
     is 6 contiguous values, weighted with the z weights and slopes first (written out: the
-    loop form with tuples of slopes ran 2-3x slower).
+    loop form with tuples of slopes was much slower, docs/physics.md).
     """
     w = weights[i]
     fx = w[0, 2] - w[0, 0]
@@ -541,10 +542,9 @@ def _own_strand_share(first, end, base, weights, padded, inside, values, window,
     ``own[i]`` = ``A, grad A, grad B`` of the particles of i's strand within ``window``
     indices whose stencils meet i's (``sum_j K_ij q_j`` and its slopes, ``q`` the ``RHO`` and
     ``SAT_RHO`` channels of ``values``). In index order: the neighbours' stencils lie next to
-    each other in memory (inside the cell-ordered gather they were cache misses: eq. 1 from
-    the volume took 13.1 against 11.6 ms at 1,000 x 32). Each pair is evaluated once for both
-    particles (``axis_overlap_pair``: ``K`` is symmetric, the slopes are each particle's
-    own), into rows that only this strand writes.
+    each other in memory (inside the cell-ordered gather they were cache misses). Each pair
+    is evaluated once for both particles (``axis_overlap_pair``: ``K`` is symmetric, the
+    slopes are each particle's own), into rows that only this strand writes.
     """
     for i in range(first, end):
         for c in range(7):
@@ -591,7 +591,7 @@ def volume_cohesion(strand_offset, strand_count, base, weights, padded, inside, 
     Outside the volume: nothing. Strand by strand, in index order: the own share and the
     gather of a strand in one iteration (the time of two passes, one parallel region fewer
     to wait on), and a strand's next particle reads cells next to its last (in the grid's
-    cell order the rows were cache misses: the pass took 0.92x the time in index order).
+    cell order the rows were cache misses).
     """
     dt2 = dt * dt
     ny, nz = dims[1], dims[2]

@@ -137,7 +137,7 @@ def follow_the_leader(x, p, correction, contact, rest_length, strand_offset, str
     ``semi_axes`` are the head ellipsoid's semi-axes plus the hair radius (the surface that
     particle centres must stay outside of), in the head frame. A particle outside the sphere
     of the longest semi-axis cannot be inside the ellipsoid: it skips the head's frame (most
-    of a long groom hangs there: this pass took 0.76-0.79x the time at 1,000 x 32, to the bit).
+    of a long groom hangs there, so most particles skip it; the result is the same to the bit).
     """
     reach2 = max(semi_axes[0], semi_axes[1], semi_axes[2]) ** 2
     for s in prange(strand_offset.shape[0]):
@@ -251,8 +251,8 @@ def carry_rigidly(x, v, turn, old_position, new_position):
     """Move every particle with a head that jumps as one rigid body, in place.
 
     ``x <- turn (x - old_position) + new_position``, ``v <- turn v`` (``turn`` = new rotation
-    times the old one's transpose). In NumPy, with three (n, 3) temporaries, it took 1.7 ms at
-    32,000 particles (this kernel 0.15), on every step of a node that cannot keep up.
+    times the old one's transpose). A kernel rather than NumPy, which needs three (n, 3)
+    temporaries, because it runs on every step of a node that cannot keep up with real time.
     """
     for i in prange(x.shape[0]):
         r0, r1, r2 = _rotate(turn, x[i, 0] - old_position[0], x[i, 1] - old_position[1],

@@ -64,10 +64,10 @@ def fibonacci_cap(n, cap_angle_deg):
 
 
 def _norm(v):
-    """Length of a 3-vector; bitwise ``np.linalg.norm(v)`` (which is ``sqrt(v . v)``), 8x faster.
+    """Length of a 3-vector; bitwise ``np.linalg.norm(v)`` (``sqrt(v . v)``) without its overhead.
 
-    The grooms grow point by point in Python, and ``np.linalg.norm``'s overhead made a
-    1,000-strand scalp take 1.5 s of the node's start-up.
+    The grooms grow point by point in Python, where ``np.linalg.norm``'s overhead per call was
+    a large part of the node's start-up on a large scalp.
     """
     return math.sqrt(v.dot(v))
 

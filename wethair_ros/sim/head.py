@@ -24,7 +24,7 @@ def checked_pose(position, quaternion):
 
     A non-unit quaternion is normalised; NaN/Inf anywhere or a zero quaternion is refused.
     The checks are scalar Python: the node runs this on every pose of a stream of up to a kHz,
-    where NumPy's reductions on 3 and 4 values took 0.2 ms a pose (0.01 ms this way).
+    where the call overhead of NumPy's reductions on 3 and 4 values would dominate.
     """
     position = np.asarray(position, dtype=np.float64).reshape(3)
     quaternion = np.asarray(quaternion, dtype=np.float64).reshape(4)

@@ -14,7 +14,7 @@ coordinates in that order. Because consecutive buckets are consecutive in ``entr
 within ``cell_size`` is at most 9 runs (``slabs = 1`` gives the classic 27 cells;
 ``point_runs`` with a radius of at most half the cell needs only 2 x 2 columns). Long runs
 over sorted coordinates vectorise; loop over ``np.uint64`` indices, since with signed ones
-numba's negative-index wrap-around keeps LLVM from vectorising (about 4x slower).
+numba's negative-index wrap-around keeps LLVM from vectorising.
 
 Two cells can share a bucket (a hash collision): the distance test of the caller drops the
 foreign cell's particles. Runs of one query must not share buckets, or a neighbour would be
@@ -22,8 +22,8 @@ found twice. The columns of a query are at most 2 apart in x and in y, so the of
 their buckets, ``(dx * P1 + dy * P2) mod T``, do not depend on where the query is: for tables
 of ``DISJOINT_TABLE`` buckets and more they are all at least ``MAX_DISJOINT_RUN`` apart, and
 runs that long or shorter never overlap (checked at import). Only smaller tables (a few hundred
-particles) merge the runs of each query (sorted, overlaps joined), which was 60 % of a query's
-cost.
+particles) merge the runs of each query (sorted, overlaps joined), which was most of a
+query's cost.
 
 Kernels elsewhere iterate neighbours like this (``k`` runs over the sorted order, so runs of
 consecutive particles share a cell and reuse the gathered runs, see ``sorted_cell_runs``)::
@@ -124,7 +124,7 @@ def _add_run(b0, length, cell_start, mask, lo, hi, m):
     """Append the entries of buckets ``b0 .. b0 + length - 1`` (mod T) as runs.
 
     Empty runs are dropped branch-free: whether a column is empty is unpredictable, and
-    mispredicted branches made this 15x slower.
+    mispredicted branches made this many times slower.
     """
     table = mask + 1
     if length >= table:                       # the whole table (tiny tables only)

@@ -41,9 +41,10 @@ tips of wet hair (fig. 1b); docs/method.md §4 adds what the literature does wit
 
 Water balance: ``absorbed - dripped - evaporated = change of stored water`` (kg), exactly up to
 round-off. Stored water is always recomputed from ``state.saturation``, so an external
-conservative exchange between calls (diffusion across touching strands in ``cohesion``) keeps
-the balance. Round-off that puts ``S`` a hair outside [0, 1] (from here or from outside) is
-clamped with its water counted (above 1: dripped, below 0: absorbed).
+conservative exchange between calls (the water exchange across touching strands,
+``exchange.WaterExchange``, which the simulator runs before this pass) keeps the balance.
+Round-off that puts ``S`` a hair outside [0, 1] (from here or from outside) is clamped with
+its water counted (above 1: dripped, below 0: absorbed).
 """
 
 import math
@@ -332,8 +333,7 @@ class SaturationPass:
     def target_profile(self, state, tip_exponent):
         """``arc ** tip_exponent`` (fig. 1b, the target per unit wetness), cached per exponent.
 
-        A power per particle every step was a quarter of this pass (0.81 against 0.59 ms without
-        it at 1,000 x 32).
+        Cached because a power per particle on every step was a large share of this pass.
         """
         if self._profile_exponent != tip_exponent:
             np.power(state.arc, tip_exponent, out=self._profile)

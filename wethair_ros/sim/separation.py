@@ -25,12 +25,14 @@ from .neighbours import (CHUNKS, ContactList, SLICES, carried_with_head, chunk_r
 
 SLOP = 1e-6               # separation: overlaps below SLOP * R count as resolved
 SKIN = 1.5                # separation: contact list radius R + SKIN * R, reused while valid
-BRIDGE_GAIN = 8.0         # liquid bridges over the contact list: c_ij per (rate dt), measured
+# Liquid bridges over the contact list: c_ij per (rate dt), chosen by the rest table of
+# docs/physics.md.
+BRIDGE_GAIN = 8.0
 
 
 # Rows of the separation's working array, one row (one cache line) per sorted particle: the
-# partner of a listed pair can be anywhere in the sorted order, and one line per partner reads
-# 3-4x faster than separate arrays.
+# partner of a listed pair can be anywhere in the sorted order, and one line per partner is
+# one cache miss, where separate arrays cost one per array.
 X, Y, Z, RADIUS, W = range(5)
 # Columns of the per-slice sums of one Jacobi iteration.
 DX, DY, DZ, COUNT, DEEP = range(5)
@@ -261,7 +263,7 @@ class StrandSeparation:
     stays exact while no particle has moved more than half the skin since it was made (a pair
     left out was at least ``R + skin`` apart); after a larger move it is rebuilt. The skin is
     wide enough that on a shaking wet scalp one list serves a whole ``run`` (a rebuild costs
-    some ten iterations).
+    several iterations, docs/physics.md).
     """
 
     def __init__(self, state, iterations=4):

@@ -429,7 +429,7 @@ class HairSimulator:
 
         Built on the first read after the state moved (a step, ``reset``, ``carry_to``,
         ``restore``), timed in ``render_ms``: a step whose render strands nobody draws does
-        not pay for them (1 ms at 20,000 render strands of 32 points).
+        not pay for them (their cost: docs/benchmark.md, Render strands).
         """
         if self.render is None:
             return None

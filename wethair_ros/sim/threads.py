@@ -2,10 +2,10 @@
 
 A step runs about 25 parallel regions (OpenMP, passive wait). On cores shared with other
 processes a region whose second thread the OS descheduled waits for it, so all threads can be
-much slower than one (2 cores beside a busy process: 15 steps/s on 2 threads, 24 on 1), while
-on an idle machine all threads are faster. No fixed count is right for both, and the load of a
-robot changes while it runs: ``ThreadTuner`` tries the counts on the steps themselves, keeps
-the fastest and looks again now and then. The kernels' sums are the same to the bit on any
+much slower than one beside a busy process (docs/design.md), while on an idle machine all
+threads are faster. No fixed count is right for both, and the load of a robot changes while
+it runs: ``ThreadTuner`` tries the counts on the steps themselves, keeps the fastest and
+looks again now and then. The kernels' sums are the same to the bit on any
 count, so changing it between steps changes no physics, only the speed.
 
 The owner (the node) asks ``threads_for_next_step()`` before each step, runs the step on that
@@ -193,10 +193,8 @@ class ThreadTuner:
     def _record_exploring(self, threads, cost, now):
         """One step of a block; a full block adds its median to its count's measurements.
 
-        The first step after a change of count is measured like the others: on 2 cores of an
-        AMD EPYC (family 26) it cost what the block's others did (default scene, medians of 20
-        blocks, 1 thread: 6.5 ms against 6.3, 2 threads: 7.2 against 7.2), and the block's
-        median outvotes it anyway.
+        The first step after a change of count is measured like the others: it costs what the
+        block's others do (docs/design.md), and the block's median outvotes it anyway.
         """
         if threads != self._blocks[0]:
             return

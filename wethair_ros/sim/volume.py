@@ -19,38 +19,23 @@ hair per area. Here the other-strand part of eq. 3 comes from a grid instead:
 
 The grid is dense, anchored in the head frame (positions are taken to the head frame before
 the splat: the estimate moves with the head instead of sliding across cells, which would
-change it by ~7 % per half cell), a lattice over the box the hair can reach (roots' box plus
-the longest strand, plus 2 cells). Each build works in the box of cells the hair occupies, and
-memory is held for the largest such box so far, at most ``MAX_CELLS`` values, bounded however
-far a particle flies. A particle outside the box, or not finite, splats and gathers nothing
-(its ``density_other`` is 0, its own-strand term still exact), so it cannot poison others.
+change it by a few per cent per half cell), a lattice over the box the hair can reach (roots'
+box plus the longest strand, plus 2 cells). Each build works in the box of cells the hair
+occupies, and memory is held for the largest such box so far, at most ``MAX_CELLS`` values,
+bounded however far a particle flies. A particle outside the box, or not finite, splats and
+gathers nothing (its ``density_other`` is 0, its own-strand term still exact), so it cannot
+poison others.
 
 Race-free and deterministic: the splat cuts the particles, in index order, into a fixed
 number of runs (``SPLAT_PARTS``, not the threads in use), each adding into a copy of the field
 of its own, and sums the copies in a fixed order; the gather and the own-strand terms are per
 particle. Threads do not change a bit of the result.
 
-Measured on the 1,000 x 32 wet shaking scalp (60 steps of ``vigorous_pose`` at 1/60 s, h =
-32.2 mm; ``docs/experiments/measure_volume.py``), against the pair pass, relative differences
-where the exact value is above 1 % of its median, one thread of an AMD EPYC shared with other
-jobs:
-
-=========  ==================  ========================  ===================  ============
-cell       ``density`` median  ``density_other`` median  ``density_other``    refinement
-           / p95               / p95                     median signed        alike
-=========  ==================  ========================  ===================  ============
-0.5 h      8.3 % / 20.7 %      8.7 % / 21.6 %            +7.2 %               96.2 %
-0.6 h      2.8 % / 8.0 %       2.9 % / 8.4 %             -1.8 %               97.1 %
-0.75 h     13.7 % / 23.4 %     14.3 % / 24.0 %           -13.4 %              96.6 %
-=========  ==================  ========================  ===================  ============
-
-0.6 h is where the analytic normalisation sits closest to the pair sum on hair (lines and
-sheets, not an even 3D fill), hence ``CELL_FACTOR``. Time, grid included (its build, splat,
-gather + own strand): 9.1 ms against 26.8 ms for the pair pass with its hash (0.34x) in one
-run, 12.2 against 20.8 ms (0.58x) in another on the loaded machine; of it the build 1.5-2.4
-ms, splat 0.9-1.3 ms, the rest the gather and the own-strand sums (about 28 evaluations of
-``K`` per particle). Shifting the grid by half a cell moves ``density_other`` by 3.1 % in the
-median (10 % at p95), which is why the grid is anchored in the head frame.
+Cells of 0.6 h (``CELL_FACTOR``) are where the analytic normalisation comes closest to the
+pair sum on hair, which is lines and sheets rather than an even 3D fill: coarser and finer
+cells are further off, and the estimate costs a fraction of the pair pass with its hash
+(``docs/experiments/measure_volume.py``; the numbers are in docs/physics.md and
+docs/design.md).
 """
 
 import math
@@ -80,8 +65,7 @@ def locate(x, n, rot, trans, origin, inv_cell, dims, base, weights, inside, chun
     ``VolumeGrid.padded`` (see ``axis_overlap``): the zeros around them are the buffer's from
     its allocation. ``chunk_lo``, ``chunk_hi``
     (chunks, 3): the lowest and highest ``base`` of the inside particles of each chunk, for
-    ``box_of_chunks`` (a pass of its own over the particles for the occupied box cost 0.2 ms a
-    build at 1,000 x 32).
+    ``box_of_chunks``, so the occupied box needs no pass of its own over the particles.
     """
     chunks = chunk_lo.shape[0]
     for chunk in prange(chunks):
@@ -205,11 +189,9 @@ def splat(values, base, weights, n, inside, dims, scratch, field):
     adds into ``field``, run ``p`` into the ``p``-th ``field.size`` values of ``scratch``, each
     zeroed first by the thread that fills it; then ``field`` gets the copies added in run
     order. In index order a run reads its particles' rows in sequence and writes the cells of
-    consecutive particles of a strand next to each other. Two runs against the particles
-    sorted by x column and added in two phases over slabs of columns (no copy, but rows read
-    in column order): 0.21x and 0.31x the time of the density's and eq. 1's splats at 10,000 x
-    16 (160,000 particles, where the sorted rows missed the caches), 0.78x and 1.0x at 1,000 x
-    32 (32,000).
+    consecutive particles of a strand next to each other. Particles sorted by x column and
+    added in two phases over slabs of columns need no copies but read their rows out of
+    order, which misses the caches on large grooms (docs/physics.md).
     """
     ny, nz = dims[1], dims[2]
     two = values.shape[1] == 2
@@ -250,7 +232,7 @@ def axis_overlap(w0, w1, w2, b, base, padded, j, a):
     Branch-free: ``padded[j, a]`` holds ``j``'s weights at 3..5 between zeros, and the cell
     offset is clamped to +-3, where the stencils no longer meet. The caller holds i's
     weights in locals: read from the arrays, they were reloaded for every ``j`` (the stores
-    of the pair loop may alias them), and the density's gather took 1.1x the time.
+    of the pair loop may alias them), which slowed the density's gather.
     """
     o = np.uint64(3 - min(3, max(-3, base[j, a] - b)))
     return (w0 * padded[j, a, o] + w1 * padded[j, a, o + np.uint64(1)]
@@ -288,7 +270,7 @@ def gather(x, mass, strand_offset, strand_count, base, weights, padded, inside, 
     stay in memory that iteration owns: ``density`` collects the strand's eq. 3 and
     ``density_other`` its share of the field before the last loop turns them into the fields.
     Pairs whose stencils do not meet (bases over 2 cells apart on an axis) are skipped: most of
-    the window's far end on a straight strand (the gather took 0.87x the time).
+    the window's far end on a straight strand.
     """
     inv_h2 = 1.0 / (h * h)
     ny, nz = dims[1], dims[2]
@@ -363,8 +345,8 @@ class VolumeGrid:
             raise ValueError(f'a volume grid holds 1 or 2 channels, not {channels}')
         self.base = np.zeros((n, 3), dtype=np.int64)
         # Each axis's 3 weights between zeros, for the overlap of two stencils
-        # (``axis_overlap``); ``weights`` is a view of entries 3..5 (a separate array written
-        # twice took 1.03-1.08x the whole step).
+        # (``axis_overlap``); ``weights`` is a view of entries 3..5, so ``locate`` writes them
+        # once (a separate array meant writing them twice on every build).
         self.padded = np.zeros((n, 3, 9))
         self.weights = self.padded[:, :, 3:6]
         self.inside = np.zeros(n, dtype=np.bool_)
