@@ -682,9 +682,11 @@ class WetHairNode(Node):
         steps = self.sim.steps
         ms = self.total_step_ms / steps if steps else 0.0
         out = self.sim.output
+        wall = max(time.monotonic() - self.start_time, 1e-9)
         return (f'{steps} steps, {ms:.2f} ms per step, {out.count} particles '
                 f'({out.refined_count} refined), {sum(self.rejected.values())} inputs rejected, '
-                f'{self.sim.strand_resets} strand resets')
+                f'{self.sim.strand_resets} strand resets, simulated {self.sim.sim_time:.1f} s '
+                f'in {wall:.1f} s (sim_time_ratio {self.sim.sim_time / wall:.2f})')
 
     def destroy_node(self):
         """Close the Rerun recording once the step in flight is done, then the node."""

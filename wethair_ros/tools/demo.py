@@ -32,7 +32,10 @@ def summarise(log, simulating):
     if summary and asked and simulating > 0.0:
         # Its steps counted from that line to its exit, over that time (polled: a little long).
         rate = int(summary.group(2)) / simulating
-        lines.append(f'{rate:.0f} steps/s of the {asked.group(1)} Hz asked')
+        ratio = re.search(r'sim_time_ratio ([0-9.]+)', summary.group(1))
+        lines.append(f'{rate:.0f} steps/s of the {asked.group(1)} Hz asked'
+                     + (f', {ratio.group(1)} s simulated per s (sim_time_ratio: the rest was '
+                        'carried rigidly with the head)' if ratio else ''))
     latest = {}
     for line in log.splitlines():
         if '[WARN]' in line:
