@@ -7,6 +7,7 @@ clock moves by the step's time (at least a 60 Hz period, as the node's steps do)
 import numba
 import pytest
 
+from wethair_ros.sim import threads as threads_module
 from wethair_ros.sim.config import SIM_BY_NAME, SimConfig
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.threads import (block_order, candidate_counts, prefer_fewer,
@@ -195,13 +196,17 @@ def test_a_load_that_keeps_changing_is_re_checked_less_and_less_often():
     """Bursts every second: drift re-checks back off to one a period, not one a burst."""
     machine, tuner = tuned({1: 10.0 * MS, 2: 14.0 * MS}, recheck_period=15.0)
     calm, burst = {1: 10.0 * MS, 2: 14.0 * MS}, {1: 16.0 * MS, 2: 20.0 * MS}
-    start = tuner.explorations
+    start, first_step = tuner.explorations, len(machine.used)
     for second in range(120):
         machine.costs = burst if second % 2 else calm
         machine.run_for(tuner, 1.0)
     assert tuner.chosen == 1 and tuner.switches == 0
     rechecks = tuner.explorations - start
-    assert 120 / 15 <= rechecks <= 120 / 15 + 4          # 2, 4, 8 s waits, then each 15 s
+    # 2, 4, 8 s waits, then each 15 s; a re-check that its probe ends (the other count 40 %
+    # slower in calm) is 3 steps and starts the waits again sooner: a few more of them.
+    assert 120 / 15 <= rechecks <= 120 / 15 + 10
+    used = machine.used[first_step:]
+    assert used.count(2) < 0.02 * len(used)
 
 
 def test_exploration_overhead_is_small():
@@ -294,3 +299,21 @@ def test_the_simulator_runs_auto_on_all_threads_and_keeps_a_count_set_between_st
     sim.update_params({'threads': 0})
     assert sim.threads == available
     assert HairSimulator({**small, 'threads': '1'}).threads == 1
+
+
+def test_a_re_check_stops_at_its_probe_when_the_other_count_is_far_slower():
+    """Beside a busy core (two threads 3x as slow) a re-check costs a few steps, no more."""
+    machine, tuner = tuned({1: 10.0 * MS, 2: 30.0 * MS}, recheck_period=5.0)
+    first_step, start = len(machine.used), tuner.explorations
+    machine.run_for(tuner, 60.0)
+    used = machine.used[first_step:]
+    rechecks = tuner.explorations - start
+    assert tuner.chosen == 1 and rechecks >= 60 / 5 - 1
+    assert used.count(2) <= rechecks * threads_module.PROBE_STEPS
+
+
+def test_a_probe_that_comes_close_leads_to_a_full_re_check_and_a_switch():
+    machine, tuner = tuned({1: 10.0 * MS, 2: 14.0 * MS}, recheck_period=5.0)
+    machine.costs = {1: 10.0 * MS, 2: 7.0 * MS}      # the other process stopped
+    machine.run_for(tuner, 12.0)
+    assert tuner.chosen == 2 and tuner.switches == 1

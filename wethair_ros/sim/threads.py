@@ -24,6 +24,8 @@ MARGIN = 0.05            # a count within this of the fastest ties with it
 RECHECK_PERIOD_S = 15.0  # seconds of holding a count before it is checked again
 DRIFT = 0.25             # the held count's cost changing by more than this: the load changed
 DRIFT_HOLDOFF_S = 2.0    # seconds held at least before a drift re-checks (doubles if it recurs)
+PROBE_STEPS = 3          # steps of each other count that a re-check tries first
+PROBE_SLOWER = 0.25      # ... and stops there when all of them were slower by more than this
 WARM_UP_STEPS = 3        # first steps not measured (memory touched, kernels loaded: slower)
 EVERY_COUNT_UP_TO = 4    # up to this many threads every count is a candidate, beyond: powers of 2
 
@@ -114,6 +116,9 @@ class ThreadTuner:
         self._held = collections.deque(maxlen=block_steps)   # last costs of the held count
         self._reference = None               # the held count's cost when it was chosen
         self._held_since = None              # clock when the count was chosen
+        self._probing = False                # a re-check's short first blocks are running
+        self._probe_medians = {}
+        self._probe_level = None             # the held count's cost when the probe began
         if self.max_threads > 1:
             self._explore(self.rounds, first=self.max_threads, reason='start')
 
@@ -199,13 +204,45 @@ class ThreadTuner:
         if threads != self._blocks[0]:
             return
         self._block.append(cost)
-        if len(self._block) < self.block_steps:
+        if len(self._block) < (PROBE_STEPS if self._probing else self.block_steps):
             return
-        self._medians[threads].append(statistics.median(self._block))
+        median = statistics.median(self._block)
+        (self._probe_medians if self._probing else self._medians)[threads] = (
+            median if self._probing else self._medians[threads] + [median])
         self._block = []
         self._blocks.popleft()
         if not self._blocks:
-            self._decide(now)
+            if self._probing:
+                self._end_probe(now)
+            else:
+                self._decide(now)
+
+    def _probe(self, reason):
+        """A re-check's first look: a short block of every other count.
+
+        Beside a busy process the other count may cost several times the held one, and every
+        step of a full re-check on it is lost: a probe that finds every other count slower by
+        more than ``PROBE_SLOWER`` ends the re-check there.
+        """
+        self._probing = True
+        self._probe_medians = {}
+        self._probe_level = (statistics.median(self._held) if self._held
+                             else self.costs.get(self.chosen))
+        self._blocks.extend(n for n in self.counts if n != self.chosen)
+        self._block = []
+        self.last_reason = reason
+
+    def _end_probe(self, now):
+        """A full re-check if another count came close to the held one; else hold on."""
+        self._probing = False
+        level = self._probe_level
+        if level is None or any(cost < level * (1.0 + PROBE_SLOWER)
+                                for cost in self._probe_medians.values()):
+            self._explore(self.recheck_rounds, first=self.chosen, reason=self.last_reason)
+            return
+        self.costs.update(self._probe_medians)
+        self.explorations += 1
+        self._hold(now)
 
     def _decide(self, now):
         """Each count's median of its block medians; hold the best, switching only for a margin.
@@ -246,11 +283,11 @@ class ThreadTuner:
                 # A load that keeps changing is looked at less and less often, down to once
                 # a period: each re-check runs blocks of counts that may be slower.
                 self._holdoff = min(2.0 * self._holdoff, self.recheck_period)
-                self._explore(self.recheck_rounds, first=self.chosen, reason='drift')
+                self._probe('drift')
                 return
         if now - self._held_since >= self.recheck_period:
             self._holdoff = self._base_holdoff
-            self._explore(self.recheck_rounds, first=self.chosen, reason='period')
+            self._probe('period')
 
     def _drifted(self, level):
         """True when the held count's cost moved by more than ``drift`` (either way)."""
