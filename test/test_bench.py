@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from references import density_reference, exchange_across_strands_reference
-from wethair_ros.tools import baselines, bench
+from wethair_ros.tools import baselines, bench, bench_robot
 from wethair_ros.motion import shake
 from wethair_ros.sim.simulator import HairSimulator
 
@@ -384,3 +384,41 @@ def test_the_node_as_shipped_is_tabled_with_the_cores_it_leaves(quick_report):
     assert '--params-file config/wethair.yaml' in section and '1000 x 12' in section
     # 90 % of one core on two cores leaves 55 % of them.
     assert '| 58.4, n/a | n/a | n/a | n/a | 90 | n/a, n/a, n/a | 55 | n/a |' in section
+
+
+@pytest.mark.ros
+def test_quick_robot_rows_measure_the_node_beside_its_simulator(monkeypatch):
+    monkeypatch.setenv('ROS_DOMAIN_ID', '94')
+    report = bench.run(bench.parse_args(['--quick', '--robot-only', '--robot-seconds', '3']))
+    rows = {r['condition']: r for r in report['robot']['conditions']}
+    assert set(rows) == set(bench_robot.QUICK_CONDITIONS)
+    for row in rows.values():
+        assert row['node']['exit_code'] == 0
+        assert positive(row['node']['steps_per_second_median'])
+        assert positive(row['simulator']['steps_per_second'])
+        assert row['simulator_steps_per_second_capped'] <= report['robot']['rate_hz']
+        assert positive(row['node_over_simulator'])
+    assert rows['busy core']['simulator_threads'] == 1        # the simulator on the free core
+    names = [t['target'] for t in report['targets']]
+    assert any('busy core' in n for n in names) and any('(alone)' in n for n in names)
+    text = bench.markdown(report)
+    assert '#### What a robot sees' in text and '| busy core |' in text
+
+
+def test_robot_targets_compare_the_node_with_its_simulator_and_the_flood_with_its_decoy():
+    def row(name, node_rate, ratio):
+        return {'condition': name, 'node': {'steps_per_second_median': node_rate},
+                'node_over_simulator': ratio}
+    robot = {'conditions': [row('alone', 57.0, 0.95), row('busy core', 40.0, 0.8),
+                            row('flood', 50.0, 0.83), row('decoy flood', 56.0, 0.93),
+                            row('threads 1', 55.0, 0.92), row('threads 2', 58.0, 0.97)]}
+    rows = []
+    bench_robot.robot_targets(robot, lambda target, value, limit, at_most=True: rows.append(
+        (target, value, (value <= limit) if at_most else (value >= limit))))
+    got = {target: (value, ok) for target, value, ok in rows}
+    assert got['node as shipped / its simulator (alone) >= 0.9'] == (0.95, True)
+    assert got['node as shipped / its simulator (busy core) >= 0.9'] == (0.8, False)
+    lost, ok = got['1 kHz pose + 500 Hz wetness flood: rate lost, % <= 5']
+    assert lost == pytest.approx(100 * (1 - 50 / 56)) and not ok
+    slower, ok = got['threads auto vs the better of 1 and 2 (alone): % slower <= 5']
+    assert slower == pytest.approx(100 * (1 - 57 / 58)) and ok

@@ -25,7 +25,7 @@ import rclpy.logging
 from rclpy.node import Node
 from rclpy.time import Time
 
-from wethair_ros import interface, parameters
+from wethair_ros import interface, malloc, parameters
 from wethair_ros.recording_thread import RecordingThread
 from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
                                   marker_count)
@@ -617,6 +617,7 @@ class WetHairNode(Node):
 
     @_quiet_at_shutdown
     def _publish_diagnostics(self):
+        malloc.trim()           # once a period: the pages the Rerun SDK's threads freed
         with self._lock:
             w, self._window = self._window, new_window()
             received, self._received = self._received, {'poses': 0, 'wetness': 0}
@@ -804,6 +805,7 @@ def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
+    malloc.limit_arenas()       # before any thread starts: memory stays flat (malloc.py)
     warm_up(configured_values(args))
     return run_node(WetHairNode, make_executor, NODE_NAME, args, config_errors=ConfigError)
 
