@@ -92,3 +92,53 @@ def test_the_cold_estimate_scales_with_the_machine():
     speed = warm.compile_speed()
     assert 0.1 <= speed < 20.0
     assert warm.cold_estimate_s() > 0.0
+
+
+# --- in the node ------------------------------------------------------------------------------
+CONTEXT_DOMAIN = 96
+
+
+@pytest.mark.ros
+def test_the_node_reads_its_configured_path_before_it_starts():
+    from wethair_ros import node as node_module
+    from ros_helpers import REPO
+    shipped = node_module.configured_values(
+        ['wethair', '--ros-args', '--params-file', str(REPO / 'config' / 'two_strands.yaml')])
+    assert warm.path_of(shipped) == {'interactions': 'pairs', 'collision.packing': False}
+    assert shipped['groom.kind'] == 'two_strands'
+    overridden = node_module.configured_values(
+        ['wethair', '--ros-args', '--params-file', str(REPO / 'config' / 'two_strands.yaml'),
+         '-p', 'interactions:=volume', '-p', 'rate_hz:=fast'])
+    assert warm.path_of(overridden) == {'interactions': 'volume', 'collision.packing': False}
+    assert 'rate_hz' not in overridden          # a bad value: the node itself refuses it
+    assert warm.path_of(node_module.configured_values(['wethair'])) == warm.path_of({})
+
+
+@pytest.mark.ros
+def test_a_switch_to_a_path_not_warmed_compiles_it_between_steps_and_says_so(
+        context, monkeypatch):
+    from rclpy.parameter import Parameter
+    from wethair_ros import node as node_module
+    monkeypatch.setattr(warm, '_warm', set())          # nothing warmed in this process
+    node = node_module.WetHairNode(context=context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in {'groom.strands': 30, 'groom.particles_per_strand': 8,
+                                           'rerun.mode': 'none'}.items()])
+    said = []
+    logger = node.get_logger()
+    monkeypatch.setattr(node, 'get_logger', lambda: type('Log', (), {
+        'info': lambda self, text: said.append(text), 'warn': logger.warn,
+        'error': logger.error, 'fatal': logger.fatal})())
+    try:
+        node._tick()
+        assert not said                              # the start's path: no compile here
+        node._apply_parameters([Parameter('interactions', value='pairs')])
+        node._tick()
+        assert any("compiling the kernels of interactions 'pairs'" in s for s in said), said
+        assert any(s.startswith('kernels ready in') for s in said), said
+        assert warm.is_warm({'interactions': 'pairs'}) and node.sim.steps == 2
+        said.clear()
+        node._apply_parameters([Parameter('interactions', value='pairs')])
+        node._tick()
+        assert not said                              # warm now: nothing to compile
+    finally:
+        node.destroy_node()

@@ -1065,9 +1065,9 @@ def markdown(report):
                      f"{_fmt(left, digits=0)} | {_fmt(shipped.get('warm_first_message_s'))} |")
     robot = report.get('robot')
     if robot:
-        lines += _section(report, 'What a robot sees', bench_robot.__doc__.split('\n\n')[1]
-                          .replace('\n', ' ') + f" {robot['seconds']:g} s each; steps/s "
-                          'of the node from its /diagnostics.')
+        about = bench_robot.__doc__.split('\n\n')[1].replace('\n', ' ').replace('``', '`')
+        about += f" {robot['seconds']:g} s each; steps/s of the node from its /diagnostics."
+        lines += _section(report, 'What a robot sees', about)
         lines += bench_robot.markdown_rows(robot)
     if report.get('targets'):
         lines += _section(report, 'Targets')
