@@ -14,7 +14,7 @@ from geometry_msgs.msg import PoseStamped
 from rclpy.parameter import Parameter
 from rclpy.time import Time
 
-from wethair_ros import node as node_module
+from wethair_ros import node as node_module, startup
 from wethair_ros.interface import diagnostic_values
 from wethair_ros.sim.transforms import quat_angle, quat_from_axis_angle, quat_to_matrix
 
@@ -75,7 +75,7 @@ def run(context, monkeypatch, step_period, seconds=4.0, **params):
         monkeypatch.setattr(node_module.time, 'perf_counter', lambda: next(ticks) * 1e-6)
         statuses = []
         node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
-        node._last_tick = START
+        node._pacer.last_tick = START
         st = node.sim.state
         tips = st.strand_offset + st.strand_count - 1
         rest = st.rest_local[tips]
@@ -128,7 +128,7 @@ def test_a_step_takes_the_substeps_the_real_time_needs(context, monkeypatch):
         # A fast machine: every substep affordable (a slow one caps them, the next test).
         ticks = iter(range(10 ** 9))
         monkeypatch.setattr(node_module.time, 'perf_counter', lambda: next(ticks) * 1e-6)
-        node._last_tick = START
+        node._pacer.last_tick = START
         taken = []
         step = node.sim.step
 
@@ -166,7 +166,7 @@ def test_a_machine_too_slow_for_the_scene_takes_the_substeps_that_fit_a_period(
         clock = FakeClock(node, monkeypatch)
         cpu = [0.0]
         node_module.time.perf_counter = lambda: cpu[0]   # the step's cost, as the test says
-        node._last_tick = START
+        node._pacer.last_tick = START
         taken, carried = [], []
         step, carry = node.sim.step, node.sim.carry_to
 
@@ -187,7 +187,7 @@ def test_a_machine_too_slow_for_the_scene_takes_the_substeps_that_fit_a_period(
         assert len(carried) == 4                    # each short step, carried to its start
         assert node.sim.sim_time == pytest.approx(12 / 60 + 4 / 60)
         assert np.isfinite(node.sim.state.x).all() and node.sim.strand_resets == 0
-        node._window['t0'] = START
+        node._window.t0 = START
         statuses = []
         node.diag_pub.publish = lambda msg: statuses.append(msg.status[0])
         node._publish_diagnostics()
@@ -214,7 +214,7 @@ def test_diagnostics_keep_their_period_while_one_step_takes_longer(context):
         step(dt, substeps)
     node.sim.step = slow_step
     node.diag_pub.publish = lambda msg: times.append(time.monotonic())
-    executor = node_module.make_executor(context=context)   # as the node's main()
+    executor = startup.make_executor(context=context)   # as the node's main()
     executor.add_node(node)
     deadline = time.monotonic() + 3.0
     try:

@@ -100,18 +100,18 @@ CONTEXT_DOMAIN = 96
 
 @pytest.mark.ros
 def test_the_node_reads_its_configured_path_before_it_starts():
-    from wethair_ros import node as node_module
+    from wethair_ros import startup
     from ros_helpers import REPO
-    shipped = node_module.configured_values(
+    shipped = startup.configured_values(
         ['wethair', '--ros-args', '--params-file', str(REPO / 'config' / 'two_strands.yaml')])
     assert warm.path_of(shipped) == {'interactions': 'pairs', 'collision.packing': False}
     assert shipped['groom.kind'] == 'two_strands'
-    overridden = node_module.configured_values(
+    overridden = startup.configured_values(
         ['wethair', '--ros-args', '--params-file', str(REPO / 'config' / 'two_strands.yaml'),
          '-p', 'interactions:=volume', '-p', 'rate_hz:=fast'])
     assert warm.path_of(overridden) == {'interactions': 'volume', 'collision.packing': False}
     assert 'rate_hz' not in overridden          # a bad value: the node itself refuses it
-    assert warm.path_of(node_module.configured_values(['wethair'])) == warm.path_of({})
+    assert warm.path_of(startup.configured_values(['wethair'])) == warm.path_of({})
 
 
 @pytest.mark.ros

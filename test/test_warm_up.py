@@ -11,7 +11,7 @@ from rclpy.parameter import Parameter
 
 from conftest import vigorous_pose
 import wethair_ros.sim
-from wethair_ros import node as node_module
+from wethair_ros import node as node_module, startup
 
 pytestmark = pytest.mark.ros
 CONTEXT_DOMAIN = 95
@@ -47,7 +47,7 @@ def shake(node, steps=12):
 
 @pytest.mark.parametrize('scene', range(len(SCENES)))
 def test_after_the_warm_up_a_run_compiles_no_kernel(context, scene):
-    node_module.warm_up(SCENES[scene])       # the scene's path only
+    startup.warm_up(SCENES[scene])       # the scene's path only
     before = compiled()
     params = {'rerun.mode': 'none', 'wetness.initial': 1.0, 'markers.decimation': 1,
               'points.decimation': 1, 'max_step': 0.05, **SCENES[scene]}

@@ -14,35 +14,32 @@ import threading
 import time
 import traceback
 
-from builtin_interfaces.msg import Time as TimeMsg
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidHandle, ParameterException
-from rclpy.executors import SingleThreadedExecutor
 import rclpy.logging
 from rclpy.node import Node
 from rclpy.time import Time
 
-from wethair_ros import interface, malloc, parameters
+from wethair_ros import interface, malloc, parameters, startup
+from wethair_ros.pacing import below_rate, RateWindow, StepPacer
 from wethair_ros.recording_thread import RecordingThread
 from wethair_ros.messages import (build_marker_array_serialized, build_point_cloud, HeadShape,
                                   marker_count)
 from wethair_ros.rerun_log import RerunLogger
 from wethair_ros.ros_main import exit_on_signal, run_node
 from wethair_ros.ros_params import descriptor
-from wethair_ros.sim import placement as placing, simulator, warm
+from wethair_ros.sim import placement as placing, warm
 from wethair_ros.sim.config import SimConfig, WordOrIntParam
 from wethair_ros.sim.groom import from_config as groom_from_config, is_file as groom_is_file
 from wethair_ros.sim.head import checked_pose, PoseError, PoseTrack
 from wethair_ros.sim.simulator import HairSimulator
 from wethair_ros.sim.threads import ThreadTuner
 
-NODE_NAME = 'wethair'
+NODE_NAME = startup.NODE_NAME
 WARN_THROTTLE_S = 5.0
-RATE_TOLERANCE = 0.05     # fewer steps per second than (1 - this) * rate_hz is "not holding it"
-COST_SMOOTHING = 0.3      # weight of the newest step in the averaged substep cost
 MARKER_LIFETIME_PERIODS = 4   # strands markers expire after this many publish periods ...
 MARKER_LIFETIME_MIN = 1.0     # ... but not sooner than this (s)
 # How long a thread that wants the GIL waits for the one holding it (Python's default: 5 ms).
@@ -134,10 +131,8 @@ class WetHairNode(Node):
         self._previous_markers = None
         self._marker_times = collections.deque(maxlen=2)   # when the last markers went out
         self._stats = self.sim.stats()      # of the last finished step, for the diagnostics
-        self._window = new_window()
-        self._last_tick = time.monotonic()
-        self._owed = 0.0                    # real time (s) not simulated yet, < 1 substep
-        self._substep_seconds = None        # measured wall time of a substep (averaged)
+        self._window = RateWindow(time.monotonic())
+        self._pacer = StepPacer(time.monotonic())
         self._previous_render_markers = None
         self._windows = 0             # diagnostics periods completed (the first one has start-up)
         self._faults_reported = 0     # strand resets + unpublished steps at the last status
@@ -446,24 +441,10 @@ class WetHairNode(Node):
         self.get_logger().info(f'kernels ready in {time.monotonic() - t0:.1f} s')
 
     def _step(self):
-        now = time.monotonic()
-        wall, self._last_tick = now - self._last_tick, now
-        # Whole substeps of the nominal length 1 / (rate_hz x substeps), as many as the real
-        # time owed: DFTL's velocity carries a correction term that fits one substep length,
-        # and a length that changed from step to step kept soaked hair moving (p99 8 mm/s).
-        # The remainder (under half a substep) is owed to the next step; past max_step, or past
-        # the substeps that fit in one period, the simulation falls behind the wall clock
-        # instead of spiralling.
-        nominal = 1.0 / (self.config['rate_hz'] * self.config['substeps'])
-        self._owed += max(wall, 0.0)
-        substeps = max(1, round(self._owed / nominal))
-        cap = min(max(1, math.floor(self.config['max_step'] / nominal + 1e-9)),
-                  self._affordable_substeps())
-        behind = substeps > cap
-        if behind:
-            substeps, self._owed = cap, cap * nominal
-        dt = substeps * nominal
-        self._owed -= dt
+        c = self.config
+        plan = self._pacer.plan(time.monotonic(), c['rate_hz'], c['substeps'], c['max_step'])
+        dt, substeps = plan.dt, plan.substeps
+        behind = plan.behind
         self._follow_poses(dt, behind, substeps)
         resets, clipped = self.sim.strand_resets, self.sim.volume_clipped
         started = time.perf_counter()
@@ -484,15 +465,13 @@ class WetHairNode(Node):
         stats = self.sim.stats()
         with self._lock:
             self._stats = stats
-            self._window['steps'] += 1
-            self._window['step_ms'] += self.sim.step_ms
-            self._window['simulated'] += dt
-            self._window['substeps'] += substeps
+            self._window.add_step(self.sim.step_ms, dt, substeps)
         published = time.perf_counter()
         self._publish(self.sim.steps)
         with self._lock:
-            self._window['publish_ms'] += (time.perf_counter() - published) * 1e3
-        self._measure_substep(time.perf_counter() - started, substeps)
+            self._window.add_publish((time.perf_counter() - published) * 1e3)
+        if self.sim.steps > 1:   # the first step loads the compiled kernels: not the scene's
+            self._pacer.measured(time.perf_counter() - started, substeps)
 
     def _record_threads(self, substeps):
         """The step's cost to the tuner; its choice to the log when it changes."""
@@ -501,27 +480,6 @@ class WetHairNode(Node):
         if tuner.chosen is not None and tuner.chosen != self._tuned:
             self._tuned = tuner.chosen
             self.get_logger().info(f'kernel threads {tuner.describe()}')
-
-    def _affordable_substeps(self):
-        """Substeps a step may take: as many as fit in one period at the measured cost.
-
-        A machine that cannot simulate the real time owed would otherwise spend ``max_step``
-        on every step and publish a few times a second; the time it cannot afford is carried
-        rigidly with the head either way, so short steps lose no simulated time, and keep the
-        messages coming (at least one substep a step). No bound before the cost is measured.
-        """
-        if self._substep_seconds is None:
-            return math.inf
-        return max(1, math.floor(1.0 / (self.config['rate_hz'] * self._substep_seconds)))
-
-    def _measure_substep(self, seconds, substeps):
-        """Average the wall time of a substep (simulation and publishing, per substep)."""
-        if self.sim.steps <= 1:
-            return      # the first step loads the compiled kernels: not the scene's cost
-        cost = seconds / substeps
-        previous = self._substep_seconds
-        self._substep_seconds = cost if previous is None else previous + COST_SMOOTHING * (
-            cost - previous)
 
     def _follow_poses(self, dt, behind, substeps):
         """The head's path over this step: the stamped poses of the last ``dt`` seconds.
@@ -619,31 +577,26 @@ class WetHairNode(Node):
     def _publish_diagnostics(self):
         malloc.trim()           # once a period: the pages the Rerun SDK's threads freed
         with self._lock:
-            w, self._window = self._window, new_window()
+            window, self._window = self._window, RateWindow(time.monotonic())
             received, self._received = self._received, {'poses': 0, 'wetness': 0}
             pose_age, self._max_pose_age = self._max_pose_age, 0.0
             stats = self._stats
-        elapsed = max(time.monotonic() - w['t0'], 1e-9)
-        rate = w['steps'] / elapsed
-        mean_ms = w['step_ms'] / w['steps'] if w['steps'] else 0.0
+        period = window.summary(time.monotonic())
+        rate, mean_ms = period['steps_per_second'], period['step_ms']
         self._windows += 1
         rate_hz = self.config['rate_hz']
-        period_ms = 1e3 / rate_hz
         # The fully qualified name: namespaced instances must not merge in an aggregator.
         status = DiagnosticStatus(name=f'{self.get_fully_qualified_name()}: wet hair simulation',
                                   hardware_id=self.get_fully_qualified_name())
         # After the start-up period (its first steps touch memory and load kernels for the
-        # first time: on a 2-core AMD EPYC the default scene's took 16.8 ms a step, then
-        # 10.2), a step longer than the period or too few steps: the machine is too slow or
-        # too busy for this scene at this rate.
-        slow = self._windows > 1 and (
-            mean_ms > period_ms or rate < (1.0 - RATE_TOLERANCE) * rate_hz)
-        ratio = w['simulated'] / elapsed
+        # first time, slower than the scene's steady cost): the machine is too slow or too
+        # busy for this scene at this rate.
+        slow = self._windows > 1 and below_rate(period, rate_hz)
         if slow:
             self._warn('slow', f'{rate:.1f} steps/s, below rate_hz {rate_hz:g} (a step takes '
-                       f'{mean_ms:.1f} ms of its {period_ms:.1f}; simulated {ratio:.2f} s per '
-                       's): fewer groom.strands or substeps, a lower rate_hz, or more free '
-                       'cores would hold it')
+                       f'{mean_ms:.1f} ms of its {1e3 / rate_hz:.1f}; simulated '
+                       f"{period['sim_time_ratio']:.2f} s per s): fewer groom.strands or "
+                       'substeps, a lower rate_hz, or more free cores would hold it')
         faults = self.sim.strand_resets + self.unpublished_non_finite
         if faults > self._faults_reported:
             # Faults in this period only (the counters below keep the totals); before slowness.
@@ -654,9 +607,9 @@ class WetHairNode(Node):
             status.level, status.message = DiagnosticStatus.OK, 'running'
         self._faults_reported = faults
         values = {'step_ms': mean_ms, 'steps_per_second': rate, 'rate_hz': rate_hz,
-                  'publish_ms': w['publish_ms'] / w['steps'] if w['steps'] else 0.0,
-                  'sim_time_ratio': ratio,
-                  'substeps_per_step': w['substeps'] / w['steps'] if w['steps'] else 0.0,
+                  'publish_ms': period['publish_ms'],
+                  'sim_time_ratio': period['sim_time_ratio'],
+                  'substeps_per_step': period['substeps_per_step'],
                   'threads': self.sim.threads,
                   'particles': stats['particles'], 'guides': stats['guides'],
                   'refined': stats['refined'], 'refined_refused': stats['refined_refused'],
@@ -665,8 +618,8 @@ class WetHairNode(Node):
                   'volume_clipped': stats['volume_clipped'],
                   'unpublished_non_finite': self.unpublished_non_finite,
                   'rejected_total': sum(self.rejected.values()),
-                  'poses_per_second': received['poses'] / elapsed,
-                  'wetness_per_second': received['wetness'] / elapsed,
+                  'poses_per_second': received['poses'] / period['elapsed_s'],
+                  'wetness_per_second': received['wetness'] / period['elapsed_s'],
                   'pose_age_ms': 1e3 * pose_age, 'render_ms': stats['render_ms']}
         if self._tuner is not None:
             values.update(self._tuner.diagnostics)
@@ -702,12 +655,6 @@ class WetHairNode(Node):
         rclpy.logging.get_logger(NODE_NAME).info(self.summary())
 
 
-def new_window():
-    """Counters of one diagnostics period."""
-    return {'steps': 0, 'step_ms': 0.0, 'publish_ms': 0.0, 'simulated': 0.0, 'substeps': 0,
-            't0': time.monotonic()}
-
-
 def _allowed(param):
     if param.choices:
         return 'one of ' + ', '.join(param.choices)
@@ -733,81 +680,14 @@ def _fmt(value):
     return str(value)
 
 
-def configured_values(args=None):
-    """The simulator's parameters as the node will read them, before it starts.
-
-    From a throwaway context and node of the same name and arguments (parameter files,
-    ``-p``, remaps, wildcards: rcl's own parsing), with rclpy's signal handlers left alone.
-    Only what the command line sets; the rest are the table's defaults.
-    """
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
-    context = Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        probe = Node(NODE_NAME, context=context, enable_rosout=False,
-                     start_parameter_services=False)
-        overrides = {name: p.value for name, p in probe._parameter_overrides.items()}
-        probe.destroy_node()
-    finally:
-        context.try_shutdown()
-    values = {}
-    for name, value in overrides.items():
-        param = parameters.BY_NAME.get(name)
-        if param is not None and param.check(value) is None:
-            values[name] = param.coerce(value)      # the node itself refuses a bad one
-    return parameters.simulator_values(values)
-
-
-def warm_up(values=None):
-    """Compile (or load from numba's cache) the kernels the node runs, before it opens anything.
-
-    The configured path's only (``sim/warm.py``; another compiles when a parameter switches
-    to it), on two processes: seconds from the cache, longer on a cold one (the first start
-    after an install), which the log announces. Then the messages' builders.
-    """
-    log = rclpy.logging.get_logger(NODE_NAME)
-    path = warm.path_of(values)
-    what = (f"interactions '{path['interactions']}'"
-            + (' with packing' if path['collision.packing'] else ''))
-    if warm.cache_is_warm(values):
-        log.info(f'loading the numba kernels of {what} from the cache ...')
-    else:
-        log.info(f'compiling the numba kernels of {what}: the first start after an install, '
-                 f'about {warm.cold_estimate_s():.0f} s on this machine (then cached) ...')
-    t0 = time.monotonic()
-    tiny = warm.warm_up_in_parallel(values)
-    build_point_cloud(tiny.output, TimeMsg(), NODE_NAME)
-    build_marker_array_serialized(tiny.output, TimeMsg(), NODE_NAME, max_strands=1)
-    # Render strands are float32: the marker kernels of that type are others.
-    build_marker_array_serialized(tiny.render_output, TimeMsg(), NODE_NAME, max_strands=1)
-    log.info(f'kernels ready in {time.monotonic() - t0:.1f} s '
-             f'(numba: {simulator.kernel_runtime()})')
-
-
-def make_executor(context=None):
-    """The node's executor: rclpy's EventsExecutor, else its SingleThreadedExecutor.
-
-    The EventsExecutor waits and dispatches in C++ and takes the GIL only for the callbacks
-    themselves: under a 1 kHz pose stream the Python executor's own work per message (its wait
-    set, rebuilt in Python for every message) held the GIL the step needs between its kernels
-    and took most of a core (docs/design.md). Experimental in Jazzy's rclpy (7.1); where it is
-    missing, the Python executor.
-    """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor(context=context)
-    return EventsExecutor(context=context)
-
-
 def main(args=None):
     """Entry point of ``wethair_node``; returns the exit status (0, or 2 on a bad config)."""
     exit_on_signal(NODE_NAME)   # the warm-up opens nothing: a signal just ends the process
     sys.setswitchinterval(GIL_SWITCH_INTERVAL_S)
     malloc.limit_arenas()       # before any thread starts: memory stays flat (malloc.py)
-    warm_up(configured_values(args))
-    return run_node(WetHairNode, make_executor, NODE_NAME, args, config_errors=ConfigError)
+    startup.warm_up(startup.configured_values(args))
+    return run_node(WetHairNode, startup.make_executor, NODE_NAME, args,
+                    config_errors=ConfigError)
 
 
 if __name__ == '__main__':

@@ -78,7 +78,7 @@ def warm_up(params=None, paths=None):
     what a node behind real time calls). Returns the last tiny simulator, for warming what
     reads its output.
     """
-    params = {k: v for k, v in (params or {}).items() if k != 'threads'}
+    params = params or {}
     for path in paths if paths is not None else (path_of(params),):
         tiny = HairSimulator({**params, **TINY, **path})
         # Two water exchanges: the second checks the drift of the first one's contact list.
@@ -99,8 +99,7 @@ def warm_late_kernels(params=None):
     state, so that what they compile is what ``warm_up`` then finds in the cache. Its own
     results are thrown away.
     """
-    c = SimConfig.from_flat({k: v for k, v in (params or {}).items() if k != 'threads'}
-                            | TINY | path_of(params))
+    c = SimConfig.from_flat({**(params or {}), **TINY, **path_of(params)})
     groom = groom_from_config(c)
     st = HairState(HairModel(groom.rest_local, groom.strand_offset, groom.strand_count,
                              c.groom.hair_radius, MASS_DRY))
@@ -130,13 +129,12 @@ def start_helper(params=None):
     It imports this same package (its directory first on ``PYTHONPATH``) and shares numba's
     cache through the environment (``NUMBA_CACHE_DIR`` or the package's ``__pycache__``).
     """
-    values = {k: v for k, v in (params or {}).items() if k != 'threads'}
     env = dict(os.environ)
     root = str(pathlib.Path(__file__).resolve().parents[2])
     env['PYTHONPATH'] = os.pathsep.join(p for p in (root, env.get('PYTHONPATH')) if p)
     try:
         return subprocess.Popen([sys.executable, '-m', 'wethair_ros.sim.warm',
-                                 json.dumps(values)], env=env, stdin=subprocess.DEVNULL,
+                                 json.dumps(params or {})], env=env, stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     except OSError:
         return None

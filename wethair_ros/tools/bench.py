@@ -670,7 +670,7 @@ def _rate(times, t0, t1):
 
 def warm_numba_cache():
     """Compile (or load) here every kernel the node warms at its start: its cache is warm."""
-    from ..node import warm_up   # ROS only where the node is measured
+    from ..startup import warm_up   # ROS only where the node is measured
     from ..sim import warm
     warm.warm_up(paths=warm.PATHS)      # the scenes run every path
     warm_up()

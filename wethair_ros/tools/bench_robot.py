@@ -30,7 +30,6 @@ from .processes import stop_process
 
 FLOOD_POSE_HZ = 1000.0
 FLOOD_WETNESS_HZ = 500.0
-RATE_CAP_MARGIN = 1.0       # a simulator faster than rate_hz counts as rate_hz
 
 
 @contextlib.contextmanager
